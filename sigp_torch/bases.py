@@ -1,0 +1,258 @@
+"""GP trajectory bases: intentions x flexibility scales, with log-weights.
+
+A basis of an agent is ``N(mu_i, alpha_s K_i)``: the GP posterior ``(mu_i,
+K_i)`` of one intention ``i`` (pseudo-observations it is conditioned on),
+its covariance scaled by one flexibility ``alpha_s`` (SIGP.md section 3).
+Basis index ``k = i * S + s`` (intention-major).
+
+* Pedestrians: intentions from ``propose_pedestrian_goals`` (heuristic:
+  constant-velocity endpoint turned by an angle and scaled in speed), weight
+  = log-likelihood of the observed history given the goal.
+* Robot: its goal (or the point it can reach within the horizon) through a
+  lateral via-point at mid-course, at several speeds; weight = log-density of
+  the via-point under the goal- and history-conditioned prior (a wild detour
+  is improbable).
+"""
+from typing import NamedTuple, Optional, Tuple
+
+import torch
+from torch import nn
+
+from .kernels import TimeKernel
+from .numerics import eps
+from .posterior import gp_condition
+
+
+class Bases(NamedTuple):
+    """Bases of a set of agents.
+
+    mean: ``(..., K, T, 2)``; cov: ``(..., K, T, T)``; var: ``(..., K, T)``
+    (diagonal of ``cov``); log_w: ``(..., K)`` log-weights normalised over K;
+    intent_loglik: ``(..., I)`` unnormalised log-likelihood per intention.
+    """
+
+    mean: torch.Tensor
+    cov: torch.Tensor
+    var: torch.Tensor
+    log_w: torch.Tensor
+    intent_loglik: torch.Tensor
+
+
+def history_times(m: int, dt: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """Times of the ``m`` history steps, ``0 .. (m - 1) dt``: ``(m,)``."""
+    return torch.arange(m, dtype=dtype, device=device) * dt
+
+
+def future_times(m: int, horizon: int, dt: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """Times of the ``T`` future steps, ``(m - 1 + tau) dt`` for ``tau = 1..T``: ``(T,)``."""
+    return (torch.arange(horizon, dtype=dtype, device=device) + float(m)) * dt
+
+
+def last_observed(history: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Last observed position ``(..., 2)`` of ``history (..., m, 2)`` under ``mask (..., m)``.
+
+    Rows with no observation give zeros (callers mask those agents out).
+    """
+    m = history.shape[-2]
+    steps = torch.arange(m, device=history.device).expand(mask.shape)
+    last = torch.where(mask, steps, torch.full_like(steps, -1)).max(-1).values.clamp_min(0)  # shape: (...)
+    idx = last.unsqueeze(-1).unsqueeze(-1).expand(last.shape + (1, 2))
+    return torch.gather(history, -2, idx).squeeze(-2)
+
+
+def expand_flexibility(mean: torch.Tensor, cov: torch.Tensor, intent_loglik: torch.Tensor,
+                       flex: torch.Tensor, log_flex_prior: torch.Tensor) -> Bases:
+    """Cross intentions ``(..., I, T, 2)`` with flexibility scales ``(S,)``.
+
+    Returns bases with ``K = I * S`` and log-weights ``loglik_i + log_prior_s``
+    normalised over ``K``.
+    """
+    i = mean.shape[-3]
+    s = flex.shape[0]
+    t = mean.shape[-2]
+    batch = mean.shape[:-3]
+    mean_k = mean.unsqueeze(-3).expand(batch + (i, s, t, 2)).reshape(batch + (i * s, t, 2))
+    cov_k = (cov.unsqueeze(-3) * flex.view(s, 1, 1)).reshape(batch + (i * s, t, t))
+    log_w = (intent_loglik.unsqueeze(-1) + log_flex_prior).reshape(batch + (i * s,))
+    log_w = log_w - torch.logsumexp(log_w, -1, keepdim=True)
+    var_k = torch.diagonal(cov_k, dim1=-2, dim2=-1)
+    return Bases(mean_k, cov_k, var_k, log_w, intent_loglik)
+
+
+def propose_pedestrian_goals(current: torch.Tensor, endpoint: torch.Tensor,
+                             intents: torch.Tensor) -> torch.Tensor:
+    """Heuristic goal proposals around the constant-velocity endpoint.
+
+    Args:
+        current: ``(..., 2)`` estimated current position.
+        endpoint: ``(..., 2)`` constant-velocity position at the horizon.
+        intents: ``(I, 2)`` rows ``(speed_factor, turn_angle_rad)``.
+
+    Returns:
+        ``(..., I, 2)`` goals: ``current + speed * R(angle) (endpoint - current)``.
+    """
+    d = (endpoint - current).unsqueeze(-2)  # shape: (..., 1, 2)
+    speed = intents[:, 0].to(current.dtype)
+    ang = intents[:, 1].to(current.dtype)
+    cos = torch.cos(ang)
+    sin = torch.sin(ang)
+    dx = d[..., 0]
+    dy = d[..., 1]
+    rx = (cos * dx - sin * dy) * speed
+    ry = (sin * dx + cos * dy) * speed
+    return current.unsqueeze(-2) + torch.stack((rx, ry), -1)
+
+
+class HeuristicProposer(nn.Module):
+    """Untrained intention proposer: the constant-velocity endpoint turned by
+    ``turn_angle`` and scaled by ``speed_factor`` (``intents (I, 2)``), with a
+    flat log-prior. Learned proposers implement the same ``forward``."""
+
+    def __init__(self, intents: torch.Tensor) -> None:
+        super().__init__()
+        self.register_buffer("intents", intents.clone(), persistent=False)
+
+    @property
+    def num_intents(self) -> int:
+        return int(self.intents.shape[0])
+
+    def forward(self, history: torch.Tensor, mask: torch.Tensor, current: torch.Tensor,
+                endpoint: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Goals ``(..., n, I, 2)`` and log-priors ``(..., n, I)``.
+
+        Args:
+            history ``(..., n, m, 2)`` and mask ``(..., n, m)``: the observations
+            (unused here); current, endpoint ``(..., n, 2)``: the no-goal GP
+            position now and at the horizon (constant velocity).
+        """
+        goals = propose_pedestrian_goals(current, endpoint, self.intents)
+        log_prior = torch.zeros(goals.shape[:-1], dtype=goals.dtype, device=goals.device)
+        return goals, log_prior
+
+
+def constant_velocity_estimate(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tensor, dt: float,
+                               horizon: int) -> Tuple[torch.Tensor, torch.Tensor]:
+    """No-goal GP posterior mean now and at the horizon: ``(..., n, 2)`` each (world frame)."""
+    dtype = history.dtype
+    dev = history.device
+    m = history.shape[-2]
+    ref = last_observed(history, mask)
+    t_hist = history_times(m, dt, dtype, dev)
+    t_fut = future_times(m, horizon, dt, dtype, dev)
+    noise = kernel.noise_var().to(dtype).expand(mask.shape)
+    t_two = torch.stack((t_hist[-1], t_fut[-1]))
+    free_mean, _, _ = gp_condition(kernel, t_hist.expand(mask.shape), history - ref.unsqueeze(-2), noise, mask,
+                                   torch.zeros_like(mask), t_two.expand(mask.shape[:-1] + (2,)))
+    return free_mean[..., 0, :] + ref, free_mean[..., 1, :] + ref
+
+
+def pedestrian_bases(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tensor,
+                     dt: float, horizon: int, goals: torch.Tensor, goal_noise: float,
+                     flex: torch.Tensor, log_flex_prior: torch.Tensor,
+                     log_intent_prior: Optional[torch.Tensor] = None) -> Bases:
+    """Bases of pedestrians from their masked histories and goal proposals.
+
+    Args:
+        history: ``(..., n, m, 2)`` observed positions (world frame).
+        mask: ``(..., n, m)`` bool, True where observed. Agents with no
+            observation get finite dummy bases (mask them in the selection).
+        goals: ``(..., n, I, 2)`` goal proposals at the horizon (world frame),
+            e.g. from ``HeuristicProposer``.
+        goal_noise: std (m) of the goal pseudo-observation.
+        flex: ``(S,)`` flexibility scales; log_flex_prior ``(S,)``.
+        log_intent_prior: optional ``(..., n, I)`` log-prior of each goal,
+            added to the history likelihood.
+
+    Returns:
+        ``Bases`` with ``(..., n, K, T, 2)`` means, ``K = I * S``; the weight of
+        intention ``i`` is ``log p(history | goal_i) + log_intent_prior_i``.
+    """
+    dtype = history.dtype
+    dev = history.device
+    m = history.shape[-2]
+    ref = last_observed(history, mask)  # shape: (..., n, 2)
+    centred = history - ref.unsqueeze(-2)
+    t_hist = history_times(m, dt, dtype, dev)
+    t_fut = future_times(m, horizon, dt, dtype, dev)
+    obs_noise = kernel.noise_var().to(dtype).expand(mask.shape)
+    n_int = goals.shape[-2]
+    bshape = mask.shape[:-1] + (n_int,)
+    t_cond = torch.cat((t_fut[-1:], t_hist)).expand(bshape + (m + 1,))
+    y_cond = torch.cat(((goals - ref.unsqueeze(-2)).unsqueeze(-2),
+                        centred.unsqueeze(-3).expand(bshape + (m, 2))), -2)
+    goal_var = torch.full(bshape + (1,), goal_noise * goal_noise, dtype=dtype, device=dev)
+    n_cond = torch.cat((goal_var, obs_noise.unsqueeze(-2).expand(bshape + (m,))), -1)
+    c_mask = torch.cat((torch.ones(bshape + (1,), dtype=torch.bool, device=dev),
+                        mask.unsqueeze(-2).expand(bshape + (m,))), -1)
+    weighted = torch.cat((torch.zeros(bshape + (1,), dtype=torch.bool, device=dev),
+                          torch.ones(bshape + (m,), dtype=torch.bool, device=dev)), -1)
+    mean, cov, loglik = gp_condition(kernel, t_cond, y_cond, n_cond, c_mask, weighted,
+                                     t_fut.expand(bshape + (horizon,)))
+    mean = mean + ref.unsqueeze(-2).unsqueeze(-2)
+    if log_intent_prior is not None:
+        loglik = loglik + log_intent_prior
+    return expand_flexibility(mean, cov, loglik, flex, log_flex_prior)
+
+
+def robot_bases(kernel: TimeKernel, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
+                max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
+                via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor) -> Bases:
+    """Bases of the robot: its goal through lateral via-points at several speeds.
+
+    Args:
+        history: ``(..., m, 2)`` the robot's own past positions (all valid).
+        goal: ``(..., 2)``.
+        speeds: ``(P,)`` fractions of ``max_speed`` (> 0).
+        laterals: ``(Q,)`` lateral offsets (m) of the via-point at mid-course.
+        goal_noise, via_noise: std (m) of the target and via pseudo-observations.
+
+    Returns:
+        ``Bases`` with ``(..., L, T, 2)`` means, ``L = P * Q * S``, intention
+        index ``p * Q + q``.
+    """
+    dtype = history.dtype
+    dev = history.device
+    m = history.shape[-2]
+    cur = history[..., -1, :]  # shape: (..., 2)
+    t_hist = history_times(m, dt, dtype, dev)
+    t_fut = future_times(m, horizon, dt, dtype, dev)
+    t_now = t_hist[-1]
+    to_goal = goal - cur
+    dist = torch.sqrt((to_goal * to_goal).sum(-1))  # shape: (...)
+    unit = to_goal / dist.clamp_min(eps(dtype) ** 0.5).unsqueeze(-1)
+    unit = torch.where((dist > 1e-6).unsqueeze(-1), unit, torch.zeros_like(unit))
+    perp = torch.stack((-unit[..., 1], unit[..., 0]), -1)
+    n_p = speeds.shape[0]
+    n_q = laterals.shape[0]
+    v = speeds.to(dtype) * max_speed  # shape: (P,)
+    span = horizon * dt
+    reach = torch.minimum(dist.unsqueeze(-1), v * span)  # shape: (..., P)
+    t_hit = t_now + (reach / v).clamp_min(dt)  # shape: (..., P)
+    target = cur.unsqueeze(-2) + unit.unsqueeze(-2) * reach.unsqueeze(-1)  # shape: (..., P, 2)
+    # via-point halfway (in time and along the line), offset sideways
+    lat = laterals.to(dtype)
+    via = (cur.unsqueeze(-2) + 0.5 * unit.unsqueeze(-2) * reach.unsqueeze(-1)).unsqueeze(-2) \
+        + perp.unsqueeze(-2).unsqueeze(-2) * lat.view(n_q, 1)  # shape: (..., P, Q, 2)
+    t_via = (t_now + 0.5 * (t_hit - t_now)).unsqueeze(-1).expand(via.shape[:-1])
+    batch = cur.shape[:-1]
+    bshape = batch + (n_p, n_q)
+    # conditioning order: history, target at t_hit, target held at the horizon, via (weighted)
+    centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).unsqueeze(-3).expand(bshape + (m, 2))
+    tgt = (target - cur.unsqueeze(-2)).unsqueeze(-2).expand(bshape + (2,))
+    y_cond = torch.cat((centred, tgt.unsqueeze(-2), tgt.unsqueeze(-2),
+                        (via - cur.unsqueeze(-2).unsqueeze(-2)).unsqueeze(-2)), -2)
+    t_cond = torch.cat((t_hist.expand(bshape + (m,)), t_hit.unsqueeze(-1).expand(bshape).unsqueeze(-1),
+                        t_fut[-1].expand(bshape + (1,)), t_via.unsqueeze(-1)), -1)
+    noise = kernel.noise_var().to(dtype)
+    n_cond = torch.cat((noise.expand(bshape + (m,)),
+                        torch.full(bshape + (2,), goal_noise * goal_noise, dtype=dtype, device=dev),
+                        torch.full(bshape + (1,), via_noise * via_noise, dtype=dtype, device=dev)), -1)
+    c_mask = torch.ones(bshape + (m + 3,), dtype=torch.bool, device=dev)
+    weighted = torch.zeros(bshape + (m + 3,), dtype=torch.bool, device=dev)
+    weighted[..., -1] = True
+    mean, cov, loglik = gp_condition(kernel, t_cond, y_cond, n_cond, c_mask, weighted,
+                                     t_fut.expand(bshape + (horizon,)))
+    mean = mean + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)
+    i = n_p * n_q
+    return expand_flexibility(mean.reshape(batch + (i, horizon, 2)), cov.reshape(batch + (i, horizon, horizon)),
+                              loglik.reshape(batch + (i,)), flex, log_flex_prior)

@@ -1,0 +1,143 @@
+"""Typed configuration of the planner."""
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Dict, Tuple
+
+import torch
+
+OVERLAP_MODES = ("pointwise", "paper-joint", "small-radius")
+POINTWISE_METHODS = ("table", "exact")
+SELECTION_MODES = ("star", "full", "sampled")
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+@dataclass(frozen=True)
+class SIGPConfig:
+    """Everything the planner needs besides learned parameters.
+
+    Time and geometry:
+        dt: planner step (s); history and horizon are sampled at this step.
+        horizon: ``T``, number of future steps.
+        history: ``m``, number of past steps the planner reads (pedestrians).
+        robot_history: past steps of its own the robot's prior is conditioned
+            on (1 = position only; more carries its velocity).
+        robot_radius, ped_radius: body radii (m).
+        safety_margin: added to the robot-pedestrian contact distance (m).
+        max_speed: robot speed limit (m/s).
+
+    Bases:
+        ped_intents: heuristic pedestrian intentions, ``(speed_factor,
+            turn_angle_rad)`` around the constant-velocity endpoint.
+        ped_flex_scales, robot_flex_scales: flexibility scales ``alpha``.
+        ped_goal_noise: std (m) of a pedestrian's goal pseudo-observation.
+        robot_speeds: fractions of ``max_speed`` (> 0: no standing-still basis,
+            which brings back the freezing robot, SIGP.md section 9).
+        robot_laterals: lateral via-point offsets (m).
+        robot_goal_noise, robot_via_noise: std (m) of the robot's target and
+            via-point pseudo-observations.
+
+    Inference:
+        overlap: ``"pointwise"`` | ``"paper-joint"`` | ``"small-radius"``.
+        pointwise_method: ``"table"`` (fast interpolation) | ``"exact"`` (quadrature).
+        selection: ``"star"`` | ``"full"`` | ``"sampled"``.
+        num_samples: joint bases drawn by ``"sampled"``.
+        max_enumeration: ``"full"`` enumerates exactly up to this many joint
+            bases, coordinate ascent from the star solution above.
+        seed: seed of the ``"sampled"`` selection's generator.
+        dtype: ``"float32"`` | ``"float64"``.
+    """
+
+    dt: float = 0.4
+    horizon: int = 12
+    history: int = 8
+    robot_history: int = 2
+    robot_radius: float = 0.3
+    ped_radius: float = 0.3
+    safety_margin: float = 0.1
+    max_speed: float = 1.0
+    ped_intents: Tuple[Tuple[float, float], ...] = ((1.0, 0.0), (1.0, 0.35), (1.0, -0.35), (0.5, 0.0))
+    ped_flex_scales: Tuple[float, ...] = (0.1, 0.4, 0.7, 1.0)
+    ped_goal_noise: float = 0.5
+    robot_speeds: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+    robot_laterals: Tuple[float, ...] = (-2.0, -1.2, -0.6, -0.2, 0.2, 0.6, 1.2, 2.0)
+    robot_flex_scales: Tuple[float, ...] = (0.25, 1.0)
+    robot_goal_noise: float = 0.1
+    robot_via_noise: float = 0.3
+    overlap: str = "pointwise"
+    pointwise_method: str = "table"
+    selection: str = "star"
+    num_samples: int = 500
+    max_enumeration: int = 200_000
+    seed: int = 0
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> None:
+            raise ValueError(f"SIGPConfig.{name}: {why}, got {getattr(self, name)!r}")
+
+        for name in ("dt", "max_speed", "ped_goal_noise", "robot_goal_noise", "robot_via_noise"):
+            if not getattr(self, name) > 0:
+                bad(name, "must be > 0")
+        for name in ("robot_radius", "ped_radius", "safety_margin"):
+            if not getattr(self, name) >= 0:
+                bad(name, "must be >= 0")
+        for name in ("horizon", "history", "robot_history", "num_samples", "max_enumeration"):
+            if int(getattr(self, name)) < 1:
+                bad(name, "must be >= 1")
+        if self.robot_history > self.history:
+            bad("robot_history", f"must be <= history ({self.history})")
+        for name in ("ped_flex_scales", "robot_flex_scales", "robot_speeds"):
+            vals = getattr(self, name)
+            if len(vals) == 0 or not all(v > 0 for v in vals):
+                bad(name, "must be a non-empty tuple of values > 0")
+        if len(self.robot_laterals) == 0:
+            bad("robot_laterals", "must not be empty")
+        if len(self.ped_intents) == 0 or not all(len(p) == 2 and p[0] > 0 for p in self.ped_intents):
+            bad("ped_intents", "must be non-empty (speed_factor > 0, turn_angle) pairs")
+        if self.overlap not in OVERLAP_MODES:
+            bad("overlap", f"must be one of {OVERLAP_MODES}")
+        if self.pointwise_method not in POINTWISE_METHODS:
+            bad("pointwise_method", f"must be one of {POINTWISE_METHODS}")
+        if self.selection not in SELECTION_MODES:
+            bad("selection", f"must be one of {SELECTION_MODES}")
+        if self.dtype not in DTYPES:
+            bad("dtype", f"must be one of {tuple(DTYPES)}")
+
+    @property
+    def torch_dtype(self) -> torch.dtype:
+        return DTYPES[self.dtype]
+
+    @property
+    def num_robot_bases(self) -> int:
+        """``L``."""
+        return len(self.robot_speeds) * len(self.robot_laterals) * len(self.robot_flex_scales)
+
+    @property
+    def num_ped_bases(self) -> int:
+        """``K``."""
+        return len(self.ped_intents) * len(self.ped_flex_scales)
+
+    @property
+    def contact_distance(self) -> float:
+        """Robot-pedestrian contact distance used by the overlap (m)."""
+        return self.robot_radius + self.ped_radius + self.safety_margin
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain dict (lists for tuples), safe for ``torch.save(..., weights_only)`` and JSON."""
+        def plain(v: Any) -> Any:
+            if isinstance(v, tuple):
+                return [plain(x) for x in v]
+            return v
+        return {k: plain(v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> "SIGPConfig":
+        """Inverse of ``to_dict``; unknown keys are an error naming them."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"SIGPConfig: unknown keys {unknown}; valid keys: {sorted(known)}")
+        def tup(v: Any) -> Any:
+            if isinstance(v, list):
+                return tuple(tup(x) for x in v)
+            return v
+        return cls(**{k: tup(v) for k, v in d.items()})

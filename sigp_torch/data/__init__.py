@@ -1,0 +1,73 @@
+"""ETH/UCY trajectory data: loading, windowing and leave-one-out splits.
+
+The eight ETH/UCY recordings and their train/val parts are vendored under
+``sigp_torch/data/eth_ucy/raw`` (see the README there for source and attribution).
+"""
+
+from .splits import (
+    DATA_DIR,
+    LOO_SCENES,
+    PARTS,
+    RAW_DIR,
+    RECORDINGS,
+    SPLITS,
+    all_recordings_split,
+    get_split,
+    load_split,
+    loo_split,
+    raw_file,
+)
+from .trajectories import (
+    ETH_TRUE_DT,
+    FRAME_STEP,
+    NOMINAL_DT,
+    REJECT_GAP,
+    REJECT_NO_COMPLETE,
+    REJECT_TOO_SHORT,
+    REJECT_TRACK_ENDS,
+    Recording,
+    TrajectoryWindows,
+    Window,
+    WindowBatch,
+    WindowSummary,
+    collate_windows,
+    focal_windows,
+    load_recording,
+    load_recordings,
+    scene_of,
+    scene_windows,
+    time_step,
+)
+
+__all__ = [
+    "DATA_DIR",
+    "RAW_DIR",
+    "RECORDINGS",
+    "LOO_SCENES",
+    "SPLITS",
+    "PARTS",
+    "raw_file",
+    "loo_split",
+    "all_recordings_split",
+    "get_split",
+    "load_split",
+    "NOMINAL_DT",
+    "ETH_TRUE_DT",
+    "FRAME_STEP",
+    "REJECT_TOO_SHORT",
+    "REJECT_GAP",
+    "REJECT_TRACK_ENDS",
+    "REJECT_NO_COMPLETE",
+    "Recording",
+    "Window",
+    "WindowBatch",
+    "WindowSummary",
+    "TrajectoryWindows",
+    "load_recording",
+    "load_recordings",
+    "scene_of",
+    "time_step",
+    "focal_windows",
+    "scene_windows",
+    "collate_windows",
+]

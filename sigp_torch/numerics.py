@@ -1,0 +1,71 @@
+"""Dtype-keyed numerical constants and small stable helpers.
+
+Every jitter, epsilon and floor used by the package lives here, so that the
+float32 and float64 paths differ only through this table.
+"""
+from typing import List, Tuple
+
+import torch
+
+#: Floor for ``log(1 - P(collision))`` of one step: a near-certain collision
+#: contributes this finite value instead of ``-inf``.
+LOG_PROB_FLOOR: float = -100.0
+
+
+def jitter(dtype: torch.dtype) -> float:
+    """Cholesky jitter for ``dtype`` (relative to a 1 m^2 diagonal)."""
+    if dtype == torch.float64:
+        return 1e-10
+    return 1e-6
+
+
+def eps(dtype: torch.dtype) -> float:
+    """A tiny positive number for ``dtype`` (guards norms and divisions)."""
+    if dtype == torch.float64:
+        return 1e-30
+    return 1e-12
+
+
+def inv_softplus(x: torch.Tensor) -> torch.Tensor:
+    """Inverse of ``softplus``: the raw value whose softplus is ``x > 0``."""
+    return x + torch.log(-torch.expm1(-x))
+
+
+def cholesky_jitter(matrix: torch.Tensor) -> torch.Tensor:
+    """Lower Cholesky factor of symmetric PSD ``matrix`` (..., C, C) with jitter.
+
+    The jitter is ``jitter(dtype)`` times the mean diagonal; if the factorisation
+    still fails it is raised tenfold up to three times, then an error is raised.
+    """
+    c = matrix.shape[-1]
+    scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
+    eye = torch.eye(c, dtype=matrix.dtype, device=matrix.device)
+    base = jitter(matrix.dtype)
+    for attempt in range(4):
+        j = base * (10.0 ** attempt)
+        chol, info = torch.linalg.cholesky_ex(matrix + (j * scale)[..., None, None] * eye)
+        if bool((info == 0).all()):
+            return chol
+    raise ValueError("covariance is not positive definite even with jitter; check the kernel hyperparameters")
+
+
+def safe_norm(x: torch.Tensor, dim: int = -1) -> torch.Tensor:
+    """Euclidean norm along ``dim`` with a finite gradient at zero."""
+    sq = (x * x).sum(dim)
+    e = eps(x.dtype)
+    return torch.sqrt(sq + e) - (e ** 0.5)
+
+
+def tiny(dtype: torch.dtype) -> float:
+    """Smallest positive normal number of ``dtype`` (floors before a ``log``)."""
+    if dtype == torch.float64:
+        return 2.2250738585072014e-308
+    return 1.1754943508222875e-38
+
+
+def gauss_legendre_unit(n: int) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
+    """Gauss-Legendre nodes and weights on ``[0, 1]`` as Python floats (float64)."""
+    import numpy as np
+
+    x, w = np.polynomial.legendre.leggauss(n)
+    return tuple(float(v) for v in 0.5 * (x + 1.0)), tuple(float(v) for v in 0.5 * w)
