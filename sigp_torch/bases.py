@@ -20,7 +20,7 @@ from torch import nn
 
 from .kernels import TimeKernel
 from .numerics import eps
-from .posterior import gp_condition
+from .posterior import gp_condition_hyper
 
 
 class Bases(NamedTuple):
@@ -56,7 +56,7 @@ def last_observed(history: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     m = history.shape[-2]
     steps = torch.arange(m, device=history.device).expand(mask.shape)
     last = torch.where(mask, steps, torch.full_like(steps, -1)).max(-1).values.clamp_min(0)  # shape: (...)
-    idx = last.unsqueeze(-1).unsqueeze(-1).expand(last.shape + (1, 2))
+    idx = last.unsqueeze(-1).unsqueeze(-1).expand(list(last.shape) + [1, 2])
     return torch.gather(history, -2, idx).squeeze(-2)
 
 
@@ -70,10 +70,10 @@ def expand_flexibility(mean: torch.Tensor, cov: torch.Tensor, intent_loglik: tor
     i = mean.shape[-3]
     s = flex.shape[0]
     t = mean.shape[-2]
-    batch = mean.shape[:-3]
-    mean_k = mean.unsqueeze(-3).expand(batch + (i, s, t, 2)).reshape(batch + (i * s, t, 2))
-    cov_k = (cov.unsqueeze(-3) * flex.view(s, 1, 1)).reshape(batch + (i * s, t, t))
-    log_w = (intent_loglik.unsqueeze(-1) + log_flex_prior).reshape(batch + (i * s,))
+    batch = list(mean.shape[:-3])
+    mean_k = mean.unsqueeze(-3).expand(batch + [i, s, t, 2]).reshape(batch + [i * s, t, 2])
+    cov_k = (cov.unsqueeze(-3) * flex.view(s, 1, 1)).reshape(batch + [i * s, t, t])
+    log_w = (intent_loglik.unsqueeze(-1) + log_flex_prior).reshape(batch + [i * s])
     log_w = log_w - torch.logsumexp(log_w, -1, keepdim=True)
     var_k = torch.diagonal(cov_k, dim1=-2, dim2=-1)
     return Bases(mean_k, cov_k, var_k, log_w, intent_loglik)
@@ -130,23 +130,25 @@ class HeuristicProposer(nn.Module):
         return goals, log_prior
 
 
-def constant_velocity_estimate(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tensor, dt: float,
+def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor, dt: float,
                                horizon: int) -> Tuple[torch.Tensor, torch.Tensor]:
-    """No-goal GP posterior mean now and at the horizon: ``(..., n, 2)`` each (world frame)."""
+    """No-goal GP posterior mean now and at the horizon: ``(..., n, 2)`` each (world frame).
+
+    ``hyper (4,)`` is ``TimeKernel.hyper()``."""
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
     ref = last_observed(history, mask)
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
-    noise = kernel.noise_var().to(dtype).expand(mask.shape)
+    noise = hyper[3].to(dtype).expand(mask.shape)
     t_two = torch.stack((t_hist[-1], t_fut[-1]))
-    free_mean, _, _ = gp_condition(kernel, t_hist.expand(mask.shape), history - ref.unsqueeze(-2), noise, mask,
-                                   torch.zeros_like(mask), t_two.expand(mask.shape[:-1] + (2,)))
+    free_mean, _, _ = gp_condition_hyper(hyper, t_hist.expand(mask.shape), history - ref.unsqueeze(-2), noise, mask,
+                                   torch.zeros_like(mask), t_two.expand(list(mask.shape[:-1]) + [2]))
     return free_mean[..., 0, :] + ref, free_mean[..., 1, :] + ref
 
 
-def pedestrian_bases(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tensor,
+def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor,
                      dt: float, horizon: int, goals: torch.Tensor, goal_noise: float,
                      flex: torch.Tensor, log_flex_prior: torch.Tensor,
                      log_intent_prior: Optional[torch.Tensor] = None) -> Bases:
@@ -174,27 +176,27 @@ def pedestrian_bases(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tens
     centred = history - ref.unsqueeze(-2)
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
-    obs_noise = kernel.noise_var().to(dtype).expand(mask.shape)
+    obs_noise = hyper[3].to(dtype).expand(mask.shape)
     n_int = goals.shape[-2]
-    bshape = mask.shape[:-1] + (n_int,)
-    t_cond = torch.cat((t_fut[-1:], t_hist)).expand(bshape + (m + 1,))
+    bshape = list(mask.shape[:-1]) + [n_int]
+    t_cond = torch.cat((t_fut[-1:], t_hist)).expand(bshape + [m + 1])
     y_cond = torch.cat(((goals - ref.unsqueeze(-2)).unsqueeze(-2),
-                        centred.unsqueeze(-3).expand(bshape + (m, 2))), -2)
-    goal_var = torch.full(bshape + (1,), goal_noise * goal_noise, dtype=dtype, device=dev)
-    n_cond = torch.cat((goal_var, obs_noise.unsqueeze(-2).expand(bshape + (m,))), -1)
-    c_mask = torch.cat((torch.ones(bshape + (1,), dtype=torch.bool, device=dev),
-                        mask.unsqueeze(-2).expand(bshape + (m,))), -1)
-    weighted = torch.cat((torch.zeros(bshape + (1,), dtype=torch.bool, device=dev),
-                          torch.ones(bshape + (m,), dtype=torch.bool, device=dev)), -1)
-    mean, cov, loglik = gp_condition(kernel, t_cond, y_cond, n_cond, c_mask, weighted,
-                                     t_fut.expand(bshape + (horizon,)))
+                        centred.unsqueeze(-3).expand(bshape + [m, 2])), -2)
+    goal_var = torch.full(bshape + [1], goal_noise * goal_noise, dtype=dtype, device=dev)
+    n_cond = torch.cat((goal_var, obs_noise.unsqueeze(-2).expand(bshape + [m])), -1)
+    c_mask = torch.cat((torch.ones(bshape + [1], dtype=torch.bool, device=dev),
+                        mask.unsqueeze(-2).expand(bshape + [m])), -1)
+    weighted = torch.cat((torch.zeros(bshape + [1], dtype=torch.bool, device=dev),
+                          torch.ones(bshape + [m], dtype=torch.bool, device=dev)), -1)
+    mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
+                                     t_fut.expand(bshape + [horizon]))
     mean = mean + ref.unsqueeze(-2).unsqueeze(-2)
     if log_intent_prior is not None:
         loglik = loglik + log_intent_prior
     return expand_flexibility(mean, cov, loglik, flex, log_flex_prior)
 
 
-def robot_bases(kernel: TimeKernel, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
+def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
                 max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
                 via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor) -> Bases:
     """Bases of the robot: its goal through lateral via-points at several speeds.
@@ -234,25 +236,49 @@ def robot_bases(kernel: TimeKernel, history: torch.Tensor, goal: torch.Tensor, d
     via = (cur.unsqueeze(-2) + 0.5 * unit.unsqueeze(-2) * reach.unsqueeze(-1)).unsqueeze(-2) \
         + perp.unsqueeze(-2).unsqueeze(-2) * lat.view(n_q, 1)  # shape: (..., P, Q, 2)
     t_via = (t_now + 0.5 * (t_hit - t_now)).unsqueeze(-1).expand(via.shape[:-1])
-    batch = cur.shape[:-1]
-    bshape = batch + (n_p, n_q)
+    batch = list(cur.shape[:-1])
+    bshape = batch + [n_p, n_q]
     # conditioning order: history, target at t_hit, target held at the horizon, via (weighted)
-    centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).unsqueeze(-3).expand(bshape + (m, 2))
-    tgt = (target - cur.unsqueeze(-2)).unsqueeze(-2).expand(bshape + (2,))
+    centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).unsqueeze(-3).expand(bshape + [m, 2])
+    tgt = (target - cur.unsqueeze(-2)).unsqueeze(-2).expand(bshape + [2])
     y_cond = torch.cat((centred, tgt.unsqueeze(-2), tgt.unsqueeze(-2),
                         (via - cur.unsqueeze(-2).unsqueeze(-2)).unsqueeze(-2)), -2)
-    t_cond = torch.cat((t_hist.expand(bshape + (m,)), t_hit.unsqueeze(-1).expand(bshape).unsqueeze(-1),
-                        t_fut[-1].expand(bshape + (1,)), t_via.unsqueeze(-1)), -1)
-    noise = kernel.noise_var().to(dtype)
-    n_cond = torch.cat((noise.expand(bshape + (m,)),
-                        torch.full(bshape + (2,), goal_noise * goal_noise, dtype=dtype, device=dev),
-                        torch.full(bshape + (1,), via_noise * via_noise, dtype=dtype, device=dev)), -1)
-    c_mask = torch.ones(bshape + (m + 3,), dtype=torch.bool, device=dev)
-    weighted = torch.zeros(bshape + (m + 3,), dtype=torch.bool, device=dev)
+    t_cond = torch.cat((t_hist.expand(bshape + [m]), t_hit.unsqueeze(-1).expand(bshape).unsqueeze(-1),
+                        t_fut[-1].expand(bshape + [1]), t_via.unsqueeze(-1)), -1)
+    noise = hyper[3].to(dtype)
+    n_cond = torch.cat((noise.expand(bshape + [m]),
+                        torch.full(bshape + [2], goal_noise * goal_noise, dtype=dtype, device=dev),
+                        torch.full(bshape + [1], via_noise * via_noise, dtype=dtype, device=dev)), -1)
+    c_mask = torch.ones(bshape + [m + 3], dtype=torch.bool, device=dev)
+    weighted = torch.zeros(bshape + [m + 3], dtype=torch.bool, device=dev)
     weighted[..., -1] = True
-    mean, cov, loglik = gp_condition(kernel, t_cond, y_cond, n_cond, c_mask, weighted,
-                                     t_fut.expand(bshape + (horizon,)))
+    mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
+                                     t_fut.expand(bshape + [horizon]))
     mean = mean + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)
     i = n_p * n_q
-    return expand_flexibility(mean.reshape(batch + (i, horizon, 2)), cov.reshape(batch + (i, horizon, horizon)),
-                              loglik.reshape(batch + (i,)), flex, log_flex_prior)
+    return expand_flexibility(mean.reshape(batch + [i, horizon, 2]), cov.reshape(batch + [i, horizon, horizon]),
+                              loglik.reshape(batch + [i]), flex, log_flex_prior)
+
+
+# Public entry points taking a ``TimeKernel`` module; the ``*_hyper`` twins take
+# its ``hyper()`` tensor and are what scripted (TorchScript) code calls.
+def constant_velocity_estimate(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tensor, dt: float,
+                               horizon: int) -> Tuple[torch.Tensor, torch.Tensor]:
+    """See ``constant_velocity_estimate_hyper``."""
+    return constant_velocity_estimate_hyper(kernel.hyper(), history, mask, dt, horizon)
+
+
+def pedestrian_bases(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tensor, dt: float, horizon: int,
+                     goals: torch.Tensor, goal_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
+                     log_intent_prior: Optional[torch.Tensor] = None) -> Bases:
+    """See ``pedestrian_bases_hyper``."""
+    return pedestrian_bases_hyper(kernel.hyper(), history, mask, dt, horizon, goals, goal_noise, flex,
+                                  log_flex_prior, log_intent_prior)
+
+
+def robot_bases(kernel: TimeKernel, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
+                max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
+                via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor) -> Bases:
+    """See ``robot_bases_hyper``."""
+    return robot_bases_hyper(kernel.hyper(), history, goal, dt, horizon, max_speed, speeds, laterals, goal_noise,
+                             via_noise, flex, log_flex_prior)

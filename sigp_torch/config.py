@@ -1,5 +1,5 @@
 """Typed configuration of the planner."""
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Any, Dict, Tuple
 
 import torch

@@ -19,6 +19,22 @@ from torch import nn
 from .numerics import inv_softplus
 
 
+def time_kernel(s: torch.Tensor, t: torch.Tensor, hyper: torch.Tensor) -> torch.Tensor:
+    """The kernel as a plain function: ``s (..., P)``, ``t (..., Q)`` -> ``(..., P, Q)``.
+
+    ``hyper (4,)`` = (position variance, velocity variance, acceleration
+    density, noise variance), as returned by ``TimeKernel.hyper()``; the
+    noise is not used here.
+    """
+    ss = s.unsqueeze(-1)
+    tt = t.unsqueeze(-2)
+    lo = torch.minimum(ss, tt)
+    hi = torch.maximum(ss, tt)
+    ibm = lo * lo * (3.0 * hi - lo) / 6.0
+    h = hyper.to(s.dtype)
+    return h[0] + h[1] * ss * tt + h[2] * ibm
+
+
 class TimeKernel(nn.Module):
     """Constant + linear + integrated-Brownian-motion kernel on time.
 
@@ -55,14 +71,11 @@ class TimeKernel(nn.Module):
         """Measurement noise variance (m^2)."""
         return nn.functional.softplus(self.raw_noise_scale) ** 2
 
+    def hyper(self) -> torch.Tensor:
+        """``(4,)``: position variance, velocity variance, acceleration, noise variance."""
+        return torch.stack((self.position_scale() ** 2, self.velocity_scale() ** 2, self.acceleration(),
+                            self.noise_var()))
+
     def forward(self, s: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """Covariance between times ``s (..., P)`` and ``t (..., Q)``: ``(..., P, Q)``."""
-        ss = s.unsqueeze(-1)
-        tt = t.unsqueeze(-2)
-        lo = torch.minimum(ss, tt)
-        hi = torch.maximum(ss, tt)
-        ibm = lo * lo * (3.0 * hi - lo) / 6.0
-        pos = self.position_scale().to(s.dtype) ** 2
-        vel = self.velocity_scale().to(s.dtype) ** 2
-        acc = self.acceleration().to(s.dtype)
-        return pos + vel * ss * tt + acc * ibm
+        return time_kernel(s, t, self.hyper())

@@ -93,7 +93,6 @@ def joint_score(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_lambda:
     else:
         mask = ped_mask
     k_safe = ped_index.clamp_min(0)  # shape: (..., N, n)
-    n_s = robot_index.shape[-1]
     score = torch.gather(log_w_robot, -1, robot_index)  # shape: (..., N)
     lw = log_w_peds.unsqueeze(-3).expand(k_safe.shape + (log_w_peds.shape[-1],))
     ped_w = torch.gather(lw, -1, k_safe.unsqueeze(-1)).squeeze(-1)  # shape: (..., N, n)
@@ -112,7 +111,6 @@ def joint_score(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_lambda:
                                    flat.unsqueeze(-1)).squeeze(-1)
                 both = (mask[..., i] & mask[..., j]).unsqueeze(-1).to(score.dtype)
                 score = score + val * both
-    del n_s
     return score
 
 

@@ -1,0 +1,140 @@
+"""``sigp benchmark``: planning time and objective per selection mode.
+
+Times ``SIGPPlanner.plan`` on one CPU thread for several crowd sizes, for
+the star argmax (table and exact overlap), the paper's sampled selection and,
+where it finishes, brute-force enumeration of all ``L K^n`` joint bases of the
+same (star) objective. Reports the median and spread per case and the
+objective each reached on the same scenes.
+"""
+import dataclasses
+import statistics
+import time
+from typing import Dict, List, Optional
+
+import torch
+
+from .config import SIGPConfig
+from .planner import SIGPPlanner
+from .scenes import random_scene
+from .select import argmax_star, enumerate_full, logsumexp_star
+from .validate import check_scene
+
+
+def _times(fn, repeats: int, warmup: int = 2) -> List[float]:
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _summary(ts: List[float]) -> Dict[str, float]:
+    ts = sorted(ts)
+    q = lambda p: ts[min(len(ts) - 1, int(round(p * (len(ts) - 1))))]  # noqa: E731
+    return {"median_ms": 1e3 * statistics.median(ts), "p10_ms": 1e3 * q(0.1), "p90_ms": 1e3 * q(0.9),
+            "min_ms": 1e3 * ts[0], "max_ms": 1e3 * ts[-1], "runs": len(ts)}
+
+
+def stage_profile(planner: SIGPPlanner, scene, repeats: int = 20) -> Dict[str, float]:
+    """Median milliseconds of each stage of one ``plan`` (the data flow)."""
+    rh, rg, ph, pm = scene
+    cfg = planner.config
+    stages: Dict[str, float] = {}
+    with torch.no_grad():
+        stages["validate"] = statistics.median(_times(lambda: check_scene(rh, rg, ph, pm, cfg.torch_dtype), repeats))
+        rh_, rg_, ph_, pm_, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)
+        stages["robot_bases"] = statistics.median(_times(lambda: planner.robot_bases(rh_, rg_), repeats))
+        stages["ped_bases"] = statistics.median(_times(lambda: planner.pedestrian_bases(ph_, pm_), repeats))
+        rb = planner.robot_bases(rh_, rg_)
+        pb = planner.pedestrian_bases(ph_, pm_)
+        stages["log_overlap"] = statistics.median(_times(lambda: planner.log_lambda(rb, pb), repeats))
+        lam = planner.log_lambda(rb, pb)
+        valid = pm_.any(-1)
+        stages["argmax_star"] = statistics.median(_times(lambda: argmax_star(rb.log_w, pb.log_w, lam, valid), repeats))
+        stages["logsumexp_star"] = statistics.median(
+            _times(lambda: logsumexp_star(rb.log_w, pb.log_w, lam, valid), repeats))
+        stages["plan_total"] = statistics.median(_times(lambda: planner.plan(rh, rg, ph, pm), repeats))
+    return {k: 1e3 * v for k, v in stages.items()}
+
+
+def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int = 20,
+                  brute_force_limit: float = 5e6, config: Optional[SIGPConfig] = None,
+                  threads: int = 1, profile_n: int = 14, progress=None) -> Dict:
+    """Run the benchmark; returns a JSON-able dict (see module doc)."""
+    torch.set_num_threads(threads)
+    cfg = config if config is not None else SIGPConfig()
+    star = SIGPPlanner(cfg)
+    variants = {
+        "star": star,
+        "star-exact": star.replace(pointwise_method="exact"),
+        "sampled": star.replace(selection="sampled"),
+    }
+    rows = []
+    for n in sizes:
+        scene_list = [random_scene(n, cfg.history, cfg.dt, seed=1000 * n + s) for s in range(scenes)]
+        objective: Dict[str, List[float]] = {name: [] for name in variants}
+        objective["brute-force"] = []
+        for name, planner in variants.items():
+            ts: List[float] = []
+            for sc in scene_list:
+                reps = max(3, repeats // scenes) if name != "star-exact" else max(2, repeats // (2 * scenes))
+                ts += _times(lambda: planner.plan(*sc), reps, warmup=1)
+                out = planner.plan(*sc)
+                objective[name].append(float(out.score))
+            rows.append({"n": n, "selection": name, "L": cfg.num_robot_bases, "K": cfg.num_ped_bases,
+                         "T": cfg.horizon, **_summary(ts), "objective": objective[name]})
+            if progress is not None:
+                progress(f"n={n:<4d} {name:<12s} median {rows[-1]['median_ms']:.2f} ms")
+        joint = cfg.num_robot_bases * float(cfg.num_ped_bases) ** n
+        if joint <= brute_force_limit:
+            ts = []
+            for sc in scene_list:
+                rh, rg, ph, pm = check_scene(*sc, cfg.torch_dtype)[:4]
+                with torch.no_grad():
+                    t0 = time.perf_counter()
+                    rb = star.robot_bases(rh, rg)
+                    pb = star.pedestrian_bases(ph, pm)
+                    lam = star.log_lambda(rb, pb)
+                    _, _, s = enumerate_full(rb.log_w[0], pb.log_w[0], lam[0], None, pm[0].any(-1))
+                    ts.append(time.perf_counter() - t0)
+                objective["brute-force"].append(float(s))
+            rows.append({"n": n, "selection": "brute-force", "L": cfg.num_robot_bases, "K": cfg.num_ped_bases,
+                         "T": cfg.horizon, "joint_bases": joint, **_summary(ts), "objective": objective["brute-force"]})
+            if progress is not None:
+                progress(f"n={n:<4d} brute-force  median {rows[-1]['median_ms']:.2f} ms ({joint:.3g} joint bases)")
+        else:
+            rows.append({"n": n, "selection": "brute-force", "joint_bases": joint, "skipped": True,
+                         "reason": f"L*K^n = {joint:.3g} joint bases > limit {brute_force_limit:.3g}"})
+        for r in rows:
+            if r["n"] == n and r["selection"] == "sampled":
+                r["star_ge_sampled_on_every_scene"] = all(
+                    a >= b - 1e-4 * max(1.0, abs(b)) for a, b in zip(objective["star"], objective["sampled"]))
+    prof_scene = random_scene(profile_n, cfg.history, cfg.dt, seed=7)
+    return {"threads": threads, "config": cfg.to_dict(), "scenes_per_n": scenes, "rows": rows,
+            "profile": {"n": profile_n, "stages_ms": stage_profile(star, prof_scene)},
+            "torch": torch.__version__}
+
+
+def markdown(result: Dict) -> str:
+    """The benchmark as a Markdown table."""
+    lines = ["| n | selection | median ms | p10-p90 ms | objective (mean over scenes) |",
+             "|---:|---|---:|---|---:|"]
+    for r in result["rows"]:
+        if r.get("skipped"):
+            lines.append(f"| {r['n']} | {r['selection']} | - | - | skipped ({r['reason']}) |")
+            continue
+        obj = statistics.mean(r["objective"])
+        lines.append(f"| {r['n']} | {r['selection']} | {r['median_ms']:.2f} | {r['p10_ms']:.2f}-{r['p90_ms']:.2f} "
+                     f"| {obj:.3f} |")
+    prof = result["profile"]
+    lines.append("")
+    lines.append(f"Stage profile at n={prof['n']} (median ms): " + ", ".join(
+        f"{k} {v:.2f}" for k, v in prof["stages_ms"].items()))
+    return "\n".join(lines)
+
+
+def _replace_config(cfg: SIGPConfig, **kw) -> SIGPConfig:
+    return dataclasses.replace(cfg, **kw)

@@ -1,0 +1,108 @@
+"""The ``sigp`` command line: ``plan``, ``benchmark`` and, where installed,
+``simulate``/``demo`` (navigation) and ``evaluate`` (prediction)."""
+import argparse
+import dataclasses
+import json
+import sys
+from typing import List, Optional
+
+import torch
+
+from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
+
+
+def _planner(args):
+    from .planner import SIGPPlanner
+
+    if getattr(args, "checkpoint", None):
+        try:
+            from .checkpoint import load_planner
+        except ImportError as err:  # pragma: no cover - until checkpoints land
+            raise SystemExit(f"--checkpoint: checkpoints are not available in this build ({err})")
+        planner = load_planner(args.checkpoint)
+    else:
+        planner = SIGPPlanner(SIGPConfig())
+    changes = {k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)}
+    return planner.replace(**changes) if changes else planner
+
+
+def cmd_plan(args) -> int:
+    from .scenes import demo_scene
+
+    planner = _planner(args)
+    rh, goal, peds, mask = demo_scene(planner.config.torch_dtype)
+    out = planner.plan(rh, goal, peds, mask)
+    result = {"velocity": out.velocity.tolist(), "robot_basis": int(out.robot_basis),
+              "ped_bases": out.ped_bases.tolist(), "score": float(out.score),
+              "log_normaliser": float(out.log_normaliser), "method": out.method,
+              "robot_mean": out.robot_mean.tolist(), "seconds": out.seconds,
+              "config": {k: getattr(planner.config, k) for k in ("overlap", "selection", "pointwise_method")}}
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        v = result["velocity"]
+        print(f"velocity ({v[0]:+.3f}, {v[1]:+.3f}) m/s  robot basis {result['robot_basis']}  "
+              f"pedestrian bases {result['ped_bases']}  score {result['score']:.3f}  [{result['method']}] "
+              f"in {1e3 * out.seconds:.2f} ms")
+    return 0
+
+
+def cmd_benchmark(args) -> int:
+    from .benchmark import markdown, run_benchmark
+
+    sizes = tuple(int(s) for s in args.sizes.split(","))
+    log = (lambda msg: print(msg, file=sys.stderr, flush=True)) if not args.quiet else None
+    result = run_benchmark(sizes=sizes, scenes=args.scenes, repeats=args.repeats, threads=args.threads,
+                           brute_force_limit=args.brute_force_limit, progress=log)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(markdown(result))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sigp", description="Sparse Interacting Gaussian Processes for crowd navigation")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="plan one step in a small built-in scene")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--overlap", choices=OVERLAP_MODES)
+    p.add_argument("--selection", choices=SELECTION_MODES)
+    p.add_argument("--pointwise-method", dest="pointwise_method", choices=POINTWISE_METHODS)
+    p.add_argument("--checkpoint", help="planner checkpoint (.pt); default: untrained heuristic priors")
+    p.set_defaults(func=cmd_plan)
+
+    b = sub.add_parser("benchmark", help="time plan() per selection mode on one thread")
+    b.add_argument("--json", action="store_true")
+    b.add_argument("--sizes", default="1,4,14,32,64,100", help="comma-separated numbers of pedestrians")
+    b.add_argument("--scenes", type=int, default=5, help="random scenes per size")
+    b.add_argument("--repeats", type=int, default=20, help="timed plans per size and mode")
+    b.add_argument("--threads", type=int, default=1)
+    b.add_argument("--brute-force-limit", dest="brute_force_limit", type=float, default=5e6,
+                   help="enumerate all joint bases when L*K^n is at most this")
+    b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    b.set_defaults(func=cmd_benchmark)
+
+    for module in ("sigp_torch.sim.cli", "sigp_torch.evaluate", "sigp_torch.export"):
+        try:
+            mod = __import__(module, fromlist=["add_subcommands"])
+        except ImportError:
+            continue
+        if hasattr(mod, "add_subcommands"):
+            mod.add_subcommands(sub)
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as err:
+        print(f"sigp {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
