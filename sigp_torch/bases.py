@@ -86,7 +86,7 @@ def propose_pedestrian_goals(current: torch.Tensor, endpoint: torch.Tensor,
     Args:
         current: ``(..., 2)`` estimated current position.
         endpoint: ``(..., 2)`` constant-velocity position at the horizon.
-        intents: ``(I, 2)`` rows ``(speed_factor, turn_angle_rad)``.
+        intents: ``(I, 2+)`` rows ``(speed_factor, turn_angle_rad, ...)``.
 
     Returns:
         ``(..., I, 2)`` goals: ``current + speed * R(angle) (endpoint - current)``.
@@ -105,8 +105,9 @@ def propose_pedestrian_goals(current: torch.Tensor, endpoint: torch.Tensor,
 
 class HeuristicProposer(nn.Module):
     """Untrained intention proposer: the constant-velocity endpoint turned by
-    ``turn_angle`` and scaled by ``speed_factor`` (``intents (I, 2)``), with a
-    flat log-prior. Learned proposers implement the same ``forward``."""
+    ``turn_angle`` and scaled by ``speed_factor``, each with a fixed
+    log-prior: ``intents (I, 3)`` rows ``(speed_factor, turn_angle, log_prior)``
+    (``(I, 2)``: flat prior). Learned proposers implement the same ``forward``."""
 
     def __init__(self, intents: torch.Tensor) -> None:
         super().__init__()
@@ -127,6 +128,8 @@ class HeuristicProposer(nn.Module):
         """
         goals = propose_pedestrian_goals(current, endpoint, self.intents)
         log_prior = torch.zeros(goals.shape[:-1], dtype=goals.dtype, device=goals.device)
+        if self.intents.shape[1] > 2:
+            log_prior = log_prior + self.intents[:, 2].to(goals.dtype)
         return goals, log_prior
 
 
@@ -197,8 +200,9 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
 
 
 def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
-                max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
-                via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor) -> Bases:
+                      max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
+                      via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
+                      progress_weight: float = 0.0) -> Bases:
     """Bases of the robot: its goal through lateral via-points at several speeds.
 
     Args:
@@ -207,6 +211,8 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
         speeds: ``(P,)`` fractions of ``max_speed`` (> 0).
         laterals: ``(Q,)`` lateral offsets (m) of the via-point at mid-course.
         goal_noise, via_noise: std (m) of the target and via pseudo-observations.
+        progress_weight: log-prior ``progress_weight * speed`` per intention,
+            the robot's preference for progress (0: none).
 
     Returns:
         ``Bases`` with ``(..., L, T, 2)`` means, ``L = P * Q * S``, intention
@@ -255,6 +261,7 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
     mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
                                      t_fut.expand(bshape + [horizon]))
     mean = mean + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)
+    loglik = loglik + progress_weight * speeds.to(dtype).view(n_p, 1)
     i = n_p * n_q
     return expand_flexibility(mean.reshape(batch + [i, horizon, 2]), cov.reshape(batch + [i, horizon, horizon]),
                               loglik.reshape(batch + [i]), flex, log_flex_prior)
@@ -278,7 +285,8 @@ def pedestrian_bases(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tens
 
 def robot_bases(kernel: TimeKernel, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
                 max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
-                via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor) -> Bases:
+                via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
+                progress_weight: float = 0.0) -> Bases:
     """See ``robot_bases_hyper``."""
     return robot_bases_hyper(kernel.hyper(), history, goal, dt, horizon, max_speed, speeds, laterals, goal_noise,
-                             via_noise, flex, log_flex_prior)
+                             via_noise, flex, log_flex_prior, progress_weight)

@@ -26,7 +26,10 @@ class SIGPConfig:
 
     Bases:
         ped_intents: heuristic pedestrian intentions, ``(speed_factor,
-            turn_angle_rad)`` around the constant-velocity endpoint.
+            turn_angle_rad)`` or ``(speed_factor, turn_angle_rad, log_prior)``
+            around the constant-velocity endpoint. The log-prior (default 0)
+            is how much less likely than walking on the intention is a priori:
+            it sets how much the planner expects people to make way.
         ped_flex_scales, robot_flex_scales: flexibility scales ``alpha``.
         ped_goal_noise: std (m) of a pedestrian's goal pseudo-observation.
         robot_speeds: fractions of ``max_speed`` (> 0: no standing-still basis,
@@ -34,6 +37,8 @@ class SIGPConfig:
         robot_laterals: lateral via-point offsets (m).
         robot_goal_noise, robot_via_noise: std (m) of the robot's target and
             via-point pseudo-observations.
+        robot_progress_weight: log-prior ``w * speed_fraction`` of each robot
+            intention: how much the robot values progress (nats at full speed).
 
     Inference:
         overlap: ``"pointwise"`` | ``"paper-joint"`` | ``"small-radius"``.
@@ -54,7 +59,8 @@ class SIGPConfig:
     ped_radius: float = 0.3
     safety_margin: float = 0.1
     max_speed: float = 1.0
-    ped_intents: Tuple[Tuple[float, float], ...] = ((1.0, 0.0), (1.0, 0.35), (1.0, -0.35), (0.5, 0.0))
+    ped_intents: Tuple[Tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (1.0, 0.35, -3.0), (1.0, -0.35, -3.0),
+                                                  (0.5, 0.0, -3.0))
     ped_flex_scales: Tuple[float, ...] = (0.1, 0.4, 0.7, 1.0)
     ped_goal_noise: float = 0.5
     robot_speeds: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
@@ -62,6 +68,7 @@ class SIGPConfig:
     robot_flex_scales: Tuple[float, ...] = (0.25, 1.0)
     robot_goal_noise: float = 0.1
     robot_via_noise: float = 0.3
+    robot_progress_weight: float = 2.0
     overlap: str = "pointwise"
     pointwise_method: str = "table"
     selection: str = "star"
@@ -91,8 +98,8 @@ class SIGPConfig:
                 bad(name, "must be a non-empty tuple of values > 0")
         if len(self.robot_laterals) == 0:
             bad("robot_laterals", "must not be empty")
-        if len(self.ped_intents) == 0 or not all(len(p) == 2 and p[0] > 0 for p in self.ped_intents):
-            bad("ped_intents", "must be non-empty (speed_factor > 0, turn_angle) pairs")
+        if len(self.ped_intents) == 0 or not all(len(p) in (2, 3) and p[0] > 0 for p in self.ped_intents):
+            bad("ped_intents", "must be non-empty (speed_factor > 0, turn_angle[, log_prior]) tuples")
         if self.overlap not in OVERLAP_MODES:
             bad("overlap", f"must be one of {OVERLAP_MODES}")
         if self.pointwise_method not in POINTWISE_METHODS:
@@ -110,6 +117,11 @@ class SIGPConfig:
     def num_robot_bases(self) -> int:
         """``L``."""
         return len(self.robot_speeds) * len(self.robot_laterals) * len(self.robot_flex_scales)
+
+    @property
+    def ped_intent_table(self) -> Tuple[Tuple[float, float, float], ...]:
+        """``ped_intents`` as ``(speed_factor, turn_angle, log_prior)`` triples."""
+        return tuple((float(p[0]), float(p[1]), float(p[2]) if len(p) == 3 else 0.0) for p in self.ped_intents)
 
     @property
     def num_ped_bases(self) -> int:

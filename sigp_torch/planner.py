@@ -70,7 +70,7 @@ class SIGPPlanner(nn.Module):
         self.ped_flex_logits = nn.Parameter(torch.zeros(len(cfg.ped_flex_scales), dtype=dt))
         self.robot_flex_logits = nn.Parameter(torch.zeros(len(cfg.robot_flex_scales), dtype=dt))
         self.proposer = proposer if proposer is not None else HeuristicProposer(
-            torch.tensor(cfg.ped_intents, dtype=dt))
+            torch.tensor(cfg.ped_intent_table, dtype=dt))
         self.register_buffer("robot_speeds", torch.tensor(cfg.robot_speeds, dtype=dt), persistent=False)
         self.register_buffer("robot_laterals", torch.tensor(cfg.robot_laterals, dtype=dt), persistent=False)
         self._generator = torch.Generator().manual_seed(cfg.seed)
@@ -101,7 +101,7 @@ class SIGPPlanner(nn.Module):
         m = min(cfg.robot_history, history.shape[-2])
         return robot_bases(self.robot_kernel, history[..., -m:, :], goal, cfg.dt, cfg.horizon, cfg.max_speed,
                            self.robot_speeds, self.robot_laterals, cfg.robot_goal_noise, cfg.robot_via_noise,
-                           self.robot_flex(), torch.log_softmax(self.robot_flex_logits, -1))
+                           self.robot_flex(), torch.log_softmax(self.robot_flex_logits, -1), cfg.robot_progress_weight)
 
     def log_lambda(self, robot: Bases, peds: Bases) -> torch.Tensor:
         """Robot-pedestrian log-overlaps ``(..., L, n, K)``."""

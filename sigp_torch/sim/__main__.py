@@ -1,0 +1,7 @@
+"""``python -m sigp_torch.sim simulate|demo ...``"""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

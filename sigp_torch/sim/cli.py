@@ -1,0 +1,366 @@
+"""``sigp simulate`` and ``sigp demo``.
+
+``add_subcommands(subparsers)`` adds both to an argparse subparsers object;
+each sets ``func`` (call ``args.func(args)``, it returns an exit code).
+``python -m sigp_torch.sim`` runs them standalone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+__all__ = ["add_subcommands", "main", "format_table", "results_json", "ProgressBar"]
+
+
+class ProgressBar:
+    """A plain progress bar on stderr (``\\r`` redraws on a terminal, a line
+    every 10 % otherwise)."""
+
+    def __init__(self, label: str = "episodes", stream=None, enabled: bool = True, width: int = 30):
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        self.width = width
+        self.t0 = time.perf_counter()
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last_decile = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled or total <= 0:
+            return
+        frac = done / total
+        elapsed = time.perf_counter() - self.t0
+        eta = elapsed / done * (total - done) if done else math.nan
+        filled = int(round(frac * self.width))
+        bar = "#" * filled + "." * (self.width - filled)
+        eta_s = f"eta {eta:5.0f}s" if math.isfinite(eta) else "eta     ?"
+        text = f"[{bar}] {done}/{total} {self.label} {elapsed:5.0f}s {eta_s}"
+        if self.tty:
+            self.stream.write("\r" + text + ("\n" if done == total else ""))
+            self.stream.flush()
+        else:
+            decile = int(frac * 10)
+            if decile != self._last_decile or done == total:
+                self._last_decile = decile
+                self.stream.write(text + "\n")
+                self.stream.flush()
+
+
+# ----------------------------------------------------------------------------
+# Output formatting
+# ----------------------------------------------------------------------------
+
+
+def _iv(v: Any) -> tuple[float, float, float]:
+    if isinstance(v, dict):
+        return v.get("value", math.nan), v.get("low", math.nan), v.get("high", math.nan)
+    if hasattr(v, "value"):
+        return v.value, v.low, v.high
+    return (math.nan if v is None else float(v)), math.nan, math.nan
+
+
+def _fmt(v: Any, digits: int = 2, ci: bool = True) -> str:
+    val, low, high = _iv(v)
+    if val is None or not math.isfinite(val):
+        return "-"
+    s = f"{val:.{digits}f}"
+    if ci and low is not None and high is not None and math.isfinite(low) and math.isfinite(high):
+        s += f" [{low:.{digits}f}, {high:.{digits}f}]"
+    return s
+
+
+def format_table(summary: dict[str, dict[str, Any]]) -> str:
+    """Markdown table, one row per planner (95 % intervals in brackets)."""
+    head = [
+        "planner", "episodes", "success", "collision", "timeout", "errors",
+        "nav time (s)", "min gap (m)", "discomfort", "path (m)", "freezing", "plan ms (median / p95)",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for p, s in summary.items():
+        pm, p95 = s.get("plan_time_median", math.nan), s.get("plan_time_p95", math.nan)
+        plan = "-" if not math.isfinite(pm) else f"{pm * 1e3:.1f} / {p95 * 1e3:.1f}"
+        row = [
+            p,
+            str(s["episodes"]),
+            _fmt(s["success"]),
+            _fmt(s["collision"]),
+            _fmt(s["timeout"]),
+            str(s.get("error_count", 0)),
+            _fmt(s["nav_time"]),
+            _fmt(s["min_gap"]),
+            _fmt(s["discomfort"]),
+            _fmt(s["path_length"], ci=False),
+            _fmt(s["freezing"]),
+            plan,
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def _clean(x: Any) -> Any:
+    """JSON-safe: NaN/inf -> None, numpy -> Python, dataclasses -> dicts."""
+    import numpy as np
+
+    if hasattr(x, "to_dict"):
+        x = x.to_dict()
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+def results_json(scenario, results, summary, *, seed: int, visible: Optional[bool], elapsed: float) -> dict:
+    import dataclasses
+
+    return _clean(
+        {
+            "scenario": {"kind": scenario.kind, **dataclasses.asdict(scenario)},
+            "seed": seed,
+            "visible": scenario.visible if visible is None else visible,
+            "elapsed_s": elapsed,
+            "planners": {
+                p: {"summary": summary[p], "episodes": [r.summary() for r in rs]} for p, rs in results.items()
+            },
+        }
+    )
+
+
+# ----------------------------------------------------------------------------
+# Commands
+# ----------------------------------------------------------------------------
+
+
+def _parse_kv(items: Optional[Sequence[str]], what: str) -> dict[str, Any]:
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"{what} expects KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+def _tuplify(x: Any) -> Any:
+    if isinstance(x, list):
+        return tuple(_tuplify(v) for v in x)
+    return x
+
+
+def _add_run_args(p: argparse.ArgumentParser, *, demo: bool) -> None:
+    p.add_argument("--seed", type=int, default=0, help="run seed (episode i uses a seed derived from it)")
+    p.add_argument("--workers", type=int, default=(min(2, os.cpu_count() or 1) if demo else 1),
+                   help="episodes in parallel processes")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
+                   help="machine-readable results (stdout when no PATH is given)")
+    p.add_argument("--checkpoint", default=None, help="SIGPPlanner.from_checkpoint(PATH) for the sIGP planners")
+    p.add_argument("--sigp", action="append", metavar="KEY=VALUE",
+                   help="SIGPConfig override (YAML value), repeatable, e.g. --sigp num_samples=500")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_subcommands(subparsers) -> None:
+    """Add ``simulate`` and ``demo`` to an argparse subparsers object."""
+    from .controllers import planner_names
+    from .scenarios import scenario_names
+
+    sim = subparsers.add_parser(
+        "simulate",
+        help="closed-loop navigation benchmark in a simulated crowd",
+        description="Run planners on the same seeded episodes of a scenario and print a metrics table.",
+    )
+    sim.add_argument("--scenario", default="circle_crossing",
+                     help=f"name ({', '.join(scenario_names())}) or a YAML path")
+    sim.add_argument("--planner", default="sigp",
+                     help=f"comma-separated planners ({', '.join(planner_names())})")
+    sim.add_argument("--episodes", type=int, default=10)
+    sim.add_argument("--visible", action=argparse.BooleanOptionalAction, default=None,
+                     help="the robot is an ORCA agent the humans avoid (default: the scenario's setting)")
+    sim.add_argument("--plot", default=None, metavar="DIR", help="write trajectories.png and metrics.png")
+    sim.add_argument("--plot-episodes", type=int, default=3, help="episodes per planner in the trajectory plot")
+    sim.add_argument("--max-steps", type=int, default=None, help="cap on simulation steps per episode")
+    sim.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="scenario override (dotted keys, YAML values), e.g. --set num_humans=10 "
+                     "--set observation.noise_std=0.05")
+    sim.add_argument("--data-dir", default=None, help="replay: directory of frame/ped/x/y files")
+    _add_run_args(sim, demo=False)
+    sim.set_defaults(func=cmd_simulate)
+
+    demo = subparsers.add_parser(
+        "demo",
+        help="circle_crossing: sigp vs predict-then-act vs orca, table and pictures",
+        description="A short comparison on circle_crossing (writes pictures to --out).",
+    )
+    demo.add_argument("--episodes", type=int, default=20)
+    demo.add_argument("--out", default="out/demo", help="directory for the pictures and results.json")
+    demo.add_argument("--planner", default="sigp,predict-then-act,orca", help=argparse.SUPPRESS)
+    demo.add_argument("--max-steps", type=int, default=None, help=argparse.SUPPRESS)
+    _add_run_args(demo, demo=True)
+    demo.set_defaults(func=cmd_demo)
+
+
+def _run(
+    *,
+    scenario_name: str,
+    planners_arg: str,
+    episodes: int,
+    seed: int,
+    visible: Optional[bool],
+    workers: int,
+    json_path: Optional[str],
+    plot_dir: Optional[str],
+    plot_episodes: int,
+    checkpoint: Optional[str],
+    sigp_items: Optional[Sequence[str]],
+    set_items: Optional[Sequence[str]],
+    data_dir: Optional[str],
+    max_steps: Optional[int],
+    progress: bool,
+) -> int:
+    from .controllers import planner_names
+    from .harness import run_benchmark, summarise
+    from .scenarios import load_scenario
+
+    err = sys.stderr
+    planners = [p.strip() for p in planners_arg.split(",") if p.strip()]
+    valid = planner_names()
+    bad = [p for p in planners if p not in valid]
+    if not planners or bad:
+        print(f"sigp: unknown planner {', '.join(map(repr, bad)) or '(none)'}; valid: {', '.join(valid)}", file=err)
+        return 2
+    if episodes < 1:
+        print("sigp: --episodes must be >= 1", file=err)
+        return 2
+    try:
+        overrides = _parse_kv(set_items, "--set")
+        if data_dir is not None:
+            overrides["data_dir"] = data_dir
+        scenario = load_scenario(scenario_name, overrides)
+        sigp_overrides = {k: _tuplify(v) for k, v in _parse_kv(sigp_items, "--sigp").items()}
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"sigp: {exc}", file=err)
+        return 2
+    options: dict[str, Any] = {}
+    if sigp_overrides:
+        options["sigp_overrides"] = sigp_overrides
+    if checkpoint:
+        options["checkpoint"] = checkpoint
+    bar = ProgressBar(enabled=progress)
+    t0 = time.perf_counter()
+    try:
+        results = run_benchmark(
+            scenario, planners, episodes, seed, visible=visible, max_steps=max_steps,
+            workers=max(1, workers), planner_options=options, progress=bar,
+        )
+    except (RuntimeError, ValueError, TypeError, FileNotFoundError) as exc:
+        print(f"sigp: {exc}", file=err)
+        return 2
+    elapsed = time.perf_counter() - t0
+    summary = summarise(results)
+    errors = sum(s.get("error_count", 0) for s in summary.values())
+
+    vis = scenario.visible if visible is None else visible
+    header = (
+        f"scenario {scenario.name} ({scenario.kind}, {'visible' if vis and scenario.reactive else 'invisible'}"
+        f" robot{'' if scenario.reactive else ', replayed crowd'}), {episodes} episodes, seed {seed}, "
+        f"{elapsed:.1f} s"
+    )
+    payload = None
+    if json_path is not None:
+        payload = results_json(scenario, results, summary, seed=seed, visible=visible, elapsed=elapsed)
+    if json_path == "-":
+        print(json.dumps(payload, indent=2))
+    else:
+        print(header)
+        print()
+        print(format_table(summary))
+        if json_path is not None:
+            Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+            Path(json_path).write_text(json.dumps(payload, indent=2) + "\n", encoding="utf-8")
+            print(f"\nresults: {json_path}")
+    if errors:
+        print(f"sigp: {errors} episode(s) ended in a controller error:", file=err)
+        shown = 0
+        for p, rs in results.items():
+            for r in rs:
+                if r.error and shown < 5:
+                    print(f"  {p} #{r.index}: {r.error}", file=err)
+                    shown += 1
+    if plot_dir is not None:
+        from .plots import plot_run
+
+        paths = plot_run(results, summary, plot_dir, episodes=plot_episodes)
+        dest = sys.stdout if json_path != "-" else err
+        print("pictures: " + ", ".join(str(p) for p in paths), file=dest)
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    return _run(
+        scenario_name=args.scenario,
+        planners_arg=args.planner,
+        episodes=args.episodes,
+        seed=args.seed,
+        visible=args.visible,
+        workers=args.workers,
+        json_path=args.json,
+        plot_dir=args.plot,
+        plot_episodes=args.plot_episodes,
+        checkpoint=args.checkpoint,
+        sigp_items=args.sigp,
+        set_items=args.set,
+        data_dir=args.data_dir,
+        max_steps=args.max_steps,
+        progress=not args.no_progress,
+    )
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    return _run(
+        scenario_name="circle_crossing",
+        planners_arg=args.planner,
+        episodes=args.episodes,
+        seed=args.seed,
+        visible=None,
+        workers=args.workers,
+        json_path=args.json if args.json is not None else str(out / "results.json"),
+        plot_dir=str(out),
+        plot_episodes=3,
+        checkpoint=args.checkpoint,
+        sigp_items=args.sigp,
+        set_items=None,
+        data_dir=None,
+        max_steps=args.max_steps,
+        progress=not args.no_progress,
+    )
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(prog="sigp")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_subcommands(sub)
+    args = parser.parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,678 @@
+"""Navigation scenarios: typed dataclasses, YAML loading and episode sampling.
+
+A scenario is a frozen dataclass. Its :meth:`Scenario.sample` turns a seeded
+``numpy.random.Generator`` into an :class:`EpisodeLayout` (robot start and goal,
+humans' starts and goals for ORCA crowds, or recorded tracks for replay).
+
+Scenarios are stored as YAML files in ``configs/scenarios/`` (one file per
+scenario, ``kind`` selects the dataclass). :func:`load_scenario` accepts a name
+(a file stem there, or a built-in) or a path; unknown keys are errors that name
+the key. The built-in defaults in :data:`BUILTIN_SCENARIOS` are the same values
+as the shipped YAML files (a test checks this), so an installed package without
+the ``configs`` folder still works.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Optional, Union
+
+import numpy as np
+
+__all__ = [
+    "RobotConfig",
+    "OrcaConfig",
+    "ObservationConfig",
+    "Scenario",
+    "CircleCrossing",
+    "SquareCrossing",
+    "Corridor",
+    "Replay",
+    "EpisodeLayout",
+    "SCENARIO_KINDS",
+    "BUILTIN_SCENARIOS",
+    "scenario_dir",
+    "scenario_names",
+    "load_scenario",
+    "scenario_from_dict",
+    "apply_overrides",
+]
+
+
+# ----------------------------------------------------------------------------
+# Nested configuration blocks
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The robot's body and limits. ``start``/``goal`` of ``None`` mean the
+    scenario's own default (e.g. the circle's south and north points)."""
+
+    radius: float = 0.3
+    max_speed: float = 1.0
+    pref_speed: Optional[float] = None  # None: equal to max_speed
+    start: Optional[tuple[float, float]] = None
+    goal: Optional[tuple[float, float]] = None
+
+    @property
+    def preferred_speed(self) -> float:
+        return self.max_speed if self.pref_speed is None else self.pref_speed
+
+
+@dataclass(frozen=True)
+class OrcaConfig:
+    """ORCA parameters of the simulated humans (CrowdNav's values)."""
+
+    neighbor_dist: float = 10.0
+    max_neighbors: int = 10
+    time_horizon: float = 5.0
+    time_horizon_obst: float = 5.0
+    radius_padding: float = 0.01  # CrowdNav pads the ORCA radius by 0.01 m
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What the controller's sensor does to the humans' positions.
+
+    ``noise_std``: standard deviation (m) of independent Gaussian noise per
+    coordinate and measurement. ``drop_prob``: probability that one measurement
+    of one person is missing (reported through the mask, never as NaN).
+    ``sensor_range``: people farther than this from the robot are not reported
+    (``None``: unlimited).
+    """
+
+    noise_std: float = 0.0
+    drop_prob: float = 0.0
+    sensor_range: Optional[float] = None
+
+
+# ----------------------------------------------------------------------------
+# Episode layout
+# ----------------------------------------------------------------------------
+
+
+@dataclass
+class EpisodeLayout:
+    """One sampled episode.
+
+    For ORCA crowds ``human_starts``/``human_goals`` are ``(n, 2)`` and
+    ``tracks`` is ``None``. For replay, ``tracks`` is a list of ``n``
+    ``(times (k,), xy (k, 2))`` pairs (seconds from the episode start) and the
+    starts/goals are the tracks' first/last points (not used by the crowd).
+    """
+
+    robot_start: np.ndarray
+    robot_goal: np.ndarray
+    human_starts: np.ndarray
+    human_goals: np.ndarray
+    human_radii: np.ndarray
+    human_pref_speeds: np.ndarray
+    time_limit: float
+    tracks: Optional[list[tuple[np.ndarray, np.ndarray]]] = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def num_humans(self) -> int:
+        return int(self.human_radii.shape[0])
+
+
+# ----------------------------------------------------------------------------
+# Scenario dataclasses
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Fields shared by every scenario."""
+
+    kind: ClassVar[str] = ""
+
+    name: str = ""
+    dt: float = 0.25
+    time_limit: float = 25.0
+    visible: bool = False
+    goal_tolerance: Optional[float] = None  # None: the robot's radius (CrowdNav)
+    num_humans: int = 5
+    human_radius: float = 0.3
+    human_pref_speed: float = 1.0
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    orca: OrcaConfig = field(default_factory=OrcaConfig)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+
+    @property
+    def reactive(self) -> bool:
+        """True when humans are ORCA agents (False for replay)."""
+        return True
+
+    @property
+    def tolerance(self) -> float:
+        return self.robot.radius if self.goal_tolerance is None else self.goal_tolerance
+
+    def validate(self) -> None:
+        if self.dt <= 0:
+            raise ValueError(f"scenario {self.name!r}: dt must be > 0, got {self.dt}")
+        if self.time_limit <= 0:
+            raise ValueError(f"scenario {self.name!r}: time_limit must be > 0")
+        if self.num_humans < 0:
+            raise ValueError(f"scenario {self.name!r}: num_humans must be >= 0")
+        if self.robot.radius <= 0 or self.human_radius <= 0:
+            raise ValueError(f"scenario {self.name!r}: radii must be > 0")
+        if self.robot.max_speed <= 0:
+            raise ValueError(f"scenario {self.name!r}: robot.max_speed must be > 0")
+        if not 0.0 <= self.observation.drop_prob < 1.0:
+            raise ValueError(f"scenario {self.name!r}: observation.drop_prob must be in [0, 1)")
+        if self.observation.noise_std < 0:
+            raise ValueError(f"scenario {self.name!r}: observation.noise_std must be >= 0")
+
+    def sample(self, rng: np.random.Generator) -> EpisodeLayout:  # pragma: no cover
+        raise NotImplementedError
+
+    # helpers -----------------------------------------------------------------
+
+    def _robot_endpoints(self, start: tuple[float, float], goal: tuple[float, float]):
+        s = np.asarray(self.robot.start if self.robot.start is not None else start, float)
+        g = np.asarray(self.robot.goal if self.robot.goal is not None else goal, float)
+        return s, g
+
+    def _layout(self, rs, rg, starts, goals, speed=None, info=None) -> EpisodeLayout:
+        n = len(starts)
+        return EpisodeLayout(
+            robot_start=rs,
+            robot_goal=rg,
+            human_starts=np.asarray(starts, float).reshape(n, 2),
+            human_goals=np.asarray(goals, float).reshape(n, 2),
+            human_radii=np.full(n, self.human_radius, float),
+            human_pref_speeds=np.full(n, self.human_pref_speed if speed is None else speed, float),
+            time_limit=float(self.time_limit),
+            info=dict(info or {}),
+        )
+
+
+def _far_enough(p: np.ndarray, others: list[np.ndarray], dist: float) -> bool:
+    return all(float(np.hypot(*(p - q))) >= dist for q in others)
+
+
+def _place(
+    propose,
+    n: int,
+    min_dist: float,
+    robot_points: list[np.ndarray],
+    clearance: float,
+    max_attempts: int,
+    what: str,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Rejection sampling of ``n`` (start, goal) pairs.
+
+    A candidate is kept when its start and goal are each at least ``min_dist``
+    (centre distance) from every accepted human's start and goal, and at least
+    ``clearance`` from each of ``robot_points`` (the robot's start and goal).
+    """
+    starts: list[np.ndarray] = []
+    goals: list[np.ndarray] = []
+    for i in range(n):
+        for _ in range(max_attempts):
+            p, g = propose()
+            placed = starts + goals
+            if (
+                _far_enough(p, placed, min_dist)
+                and _far_enough(g, placed, min_dist)
+                and _far_enough(p, robot_points, clearance)
+                and _far_enough(g, robot_points, clearance)
+            ):
+                starts.append(p)
+                goals.append(g)
+                break
+        else:
+            raise RuntimeError(
+                f"{what}: could not place human {i + 1} of {n} after {max_attempts} attempts "
+                "(too many humans for the space?)"
+            )
+    return starts, goals
+
+
+@dataclass(frozen=True)
+class CircleCrossing(Scenario):
+    """CrowdNav circle crossing: humans start on a circle (random angle plus a
+    uniform jitter of +-``jitter`` per coordinate) and walk to the antipode of
+    their start; the robot crosses from ``(0, -R)`` to ``(0, R)``."""
+
+    kind: ClassVar[str] = "circle_crossing"
+
+    circle_radius: float = 4.0
+    jitter: float = 0.5
+    spawn_margin: float = 0.2  # humans >= 2 * radius + margin apart
+    start_clearance: float = 1.0  # humans >= this from the robot's start and goal
+    max_attempts: int = 10000
+
+    def sample(self, rng: np.random.Generator) -> EpisodeLayout:
+        R = self.circle_radius
+        rs, rg = self._robot_endpoints((0.0, -R), (0.0, R))
+
+        def propose():
+            a = rng.uniform(0.0, 2.0 * math.pi)
+            p = R * np.array([math.cos(a), math.sin(a)]) + rng.uniform(-self.jitter, self.jitter, 2)
+            return p, -p
+
+        starts, goals = _place(
+            propose,
+            self.num_humans,
+            2 * self.human_radius + self.spawn_margin,
+            [rs, rg],
+            self.start_clearance,
+            self.max_attempts,
+            self.name or self.kind,
+        )
+        return self._layout(rs, rg, starts, goals)
+
+
+@dataclass(frozen=True)
+class SquareCrossing(Scenario):
+    """CrowdNav square crossing: each human starts in one half of a square
+    (random side, random point) and walks to a random point in the other half."""
+
+    kind: ClassVar[str] = "square_crossing"
+
+    square_width: float = 10.0
+    spawn_margin: float = 0.2
+    start_clearance: float = 1.0
+    max_attempts: int = 10000
+
+    def sample(self, rng: np.random.Generator) -> EpisodeLayout:
+        w = self.square_width
+        rs, rg = self._robot_endpoints((0.0, -4.0), (0.0, 4.0))
+
+        def propose():
+            sign = 1.0 if rng.uniform() < 0.5 else -1.0
+            p = np.array([sign * rng.uniform(0.0, w / 2), rng.uniform(-w / 2, w / 2)])
+            g = np.array([-sign * rng.uniform(0.0, w / 2), rng.uniform(-w / 2, w / 2)])
+            return p, g
+
+        starts, goals = _place(
+            propose,
+            self.num_humans,
+            2 * self.human_radius + self.spawn_margin,
+            [rs, rg],
+            self.start_clearance,
+            self.max_attempts,
+            self.name or self.kind,
+        )
+        return self._layout(rs, rg, starts, goals)
+
+
+@dataclass(frozen=True)
+class Corridor(Scenario):
+    """Two opposing flows in a corridor along x.
+
+    The robot goes from ``(-length/2, 0)`` to ``(length/2, 0)``. Humans of the
+    flow going with the robot (+x) walk in the lane ``y < 0`` (keep right), the
+    opposing flow (-x) in ``y > 0`` (``mixed_lanes: true`` spreads both over the
+    whole width). People are packed ``2 * radius + spawn_margin`` apart, so with
+    a small margin they brush shoulders. Each walks straight along x to
+    ``goal_overshoot`` beyond the corridor's far end (their y is kept).
+    The corridor has no walls in the simulation.
+    """
+
+    kind: ClassVar[str] = "corridor"
+
+    length: float = 12.0
+    width: float = 3.0
+    with_flow_share: float = 0.5  # share of humans walking in the robot's direction
+    mixed_lanes: bool = False
+    goal_overshoot: float = 3.0
+    spawn_margin: float = 0.05
+    start_clearance: float = 1.0
+    max_attempts: int = 10000
+
+    def sample(self, rng: np.random.Generator) -> EpisodeLayout:
+        L, W, r = self.length, self.width, self.human_radius
+        rs, rg = self._robot_endpoints((-L / 2, 0.0), (L / 2, 0.0))
+        n_with = int(round(self.with_flow_share * self.num_humans))
+        directions = [1.0] * n_with + [-1.0] * (self.num_humans - n_with)
+        order = iter(directions)
+
+        def propose_for(d: float):
+            if self.mixed_lanes:
+                y = rng.uniform(-W / 2 + r, W / 2 - r)
+            elif d > 0:
+                y = rng.uniform(-W / 2 + r, 0.0)
+            else:
+                y = rng.uniform(0.0, W / 2 - r)
+            x = rng.uniform(-L / 2, L / 2) if d > 0 else rng.uniform(-L / 2, L / 2 + 4.0)
+            p = np.array([x, y])
+            g = np.array([d * (L / 2 + self.goal_overshoot), y])
+            return p, g
+
+        starts: list[np.ndarray] = []
+        goals: list[np.ndarray] = []
+        min_dist = 2 * r + self.spawn_margin
+        for i, d in enumerate(order):
+            for _ in range(self.max_attempts):
+                p, g = propose_for(d)
+                if _far_enough(p, starts, min_dist) and _far_enough(p, [rs, rg], self.start_clearance):
+                    starts.append(p)
+                    goals.append(g)
+                    break
+            else:
+                raise RuntimeError(
+                    f"{self.name or self.kind}: could not place human {i + 1} of "
+                    f"{self.num_humans} after {self.max_attempts} attempts"
+                )
+        # Goals share the far end; people keep their lanes, so goals may be close
+        # to each other: ORCA lets them settle there, which is harmless.
+        return self._layout(rs, rg, starts, goals)
+
+
+def _default_replay_dir() -> str:
+    env = os.environ.get("SIGP_ETH_UCY_DIR")
+    if env:
+        return env
+    vendored = Path(__file__).resolve().parents[1] / "data" / "eth_ucy" / "raw" / "all_data"
+    if vendored.is_dir() and any(vendored.glob("*.txt")):
+        return str(vendored)
+    return "/work/shared/data/eth_ucy/raw/all_data"
+
+
+@dataclass(frozen=True)
+class Replay(Scenario):
+    """The robot replaces one pedestrian of a recorded ETH/UCY scene.
+
+    Start = that person's first recorded position, goal = their last. The other
+    people follow their recorded tracks (non-reactive, linearly interpolated
+    from the recording's frames to the simulation's dt; absent before their
+    first and after their last frame). The time limit is
+    ``min(time_limit, max(min_time_limit, time_limit_factor * duration))`` with
+    ``duration`` the replaced person's recorded duration.
+
+    ``data_dir``: any directory of ``frame ped x y`` files (``None``: the
+    vendored copy in ``sigp_torch/data/eth_ucy/raw/all_data``, else
+    ``/work/shared/data/eth_ucy/raw/all_data``; env ``SIGP_ETH_UCY_DIR`` wins).
+    ``frame_dt_overrides`` maps a file stem to its true seconds per
+    ``frame_step`` frame ids (biwi_eth's file runs 10/6 too fast at 0.4 s).
+    """
+
+    kind: ClassVar[str] = "replay"
+
+    data_dir: Optional[str] = None
+    files: tuple[str, ...] = ("*.txt",)
+    frame_step: float = 10.0
+    frame_dt: float = 0.4
+    frame_dt_overrides: dict[str, float] = field(default_factory=dict)
+    file: Optional[str] = None  # restrict to one file (stem or name)
+    ped_id: Optional[int] = None  # restrict to one person (with ``file``)
+    min_duration: float = 8.0
+    min_path_length: float = 4.0
+    min_neighbors: int = 1
+    start_clearance: float = 1.0  # nobody within this of the start at t=0
+    time_limit_factor: float = 2.0
+    min_time_limit: float = 10.0
+
+    @property
+    def reactive(self) -> bool:
+        return False
+
+    @property
+    def resolved_data_dir(self) -> str:
+        return self.data_dir if self.data_dir else _default_replay_dir()
+
+    def sample(self, rng: np.random.Generator) -> EpisodeLayout:
+        from . import replay as _replay
+
+        return _replay.sample_replay_episode(self, rng)
+
+
+SCENARIO_KINDS: dict[str, type[Scenario]] = {
+    cls.kind: cls for cls in (CircleCrossing, SquareCrossing, Corridor, Replay)
+}
+
+
+# ----------------------------------------------------------------------------
+# Built-in defaults (the same values as configs/scenarios/*.yaml)
+# ----------------------------------------------------------------------------
+
+BUILTIN_SCENARIOS: dict[str, dict[str, Any]] = {
+    "circle_crossing": {
+        "kind": "circle_crossing",
+        "dt": 0.25,
+        "time_limit": 25.0,
+        "num_humans": 5,
+        "human_radius": 0.3,
+        "human_pref_speed": 1.0,
+        "circle_radius": 4.0,
+        "jitter": 0.5,
+        "spawn_margin": 0.2,
+        "start_clearance": 1.0,
+        "robot": {"radius": 0.3, "max_speed": 1.0},
+    },
+    "circle_crossing_dense": {
+        "kind": "circle_crossing",
+        "dt": 0.25,
+        "time_limit": 50.0,
+        "num_humans": 20,
+        "human_radius": 0.3,
+        "human_pref_speed": 1.0,
+        "circle_radius": 6.0 * math.sqrt(2.0),
+        "jitter": 0.5,
+        "spawn_margin": 0.2,
+        "start_clearance": 1.0,
+        "robot": {"radius": 0.3, "max_speed": 1.0},
+    },
+    "square_crossing": {
+        "kind": "square_crossing",
+        "dt": 0.25,
+        "time_limit": 25.0,
+        "num_humans": 5,
+        "human_radius": 0.3,
+        "human_pref_speed": 1.0,
+        "square_width": 10.0,
+        "spawn_margin": 0.2,
+        "start_clearance": 1.0,
+        "robot": {"radius": 0.3, "max_speed": 1.0},
+    },
+    "corridor": {
+        "kind": "corridor",
+        "dt": 0.25,
+        "time_limit": 30.0,
+        "num_humans": 14,
+        "human_radius": 0.3,
+        "human_pref_speed": 1.5,
+        "length": 12.0,
+        "width": 3.0,
+        "with_flow_share": 0.5,
+        "mixed_lanes": False,
+        "goal_overshoot": 3.0,
+        "spawn_margin": 0.05,
+        "start_clearance": 1.0,
+        "robot": {"radius": 0.3, "max_speed": 1.0},
+    },
+    "replay": {
+        "kind": "replay",
+        "dt": 0.25,
+        "time_limit": 60.0,
+        "human_radius": 0.3,
+        "data_dir": None,
+        "files": ["*.txt"],
+        "frame_step": 10.0,
+        "frame_dt": 0.4,
+        "frame_dt_overrides": {"biwi_eth": 0.4 * 10.0 / 6.0},
+        "min_duration": 8.0,
+        "min_path_length": 4.0,
+        "min_neighbors": 1,
+        "start_clearance": 1.0,
+        "time_limit_factor": 2.0,
+        "min_time_limit": 10.0,
+        "robot": {"radius": 0.3, "max_speed": 1.0},
+    },
+}
+
+
+# ----------------------------------------------------------------------------
+# Loading
+# ----------------------------------------------------------------------------
+
+
+def scenario_dir() -> Optional[Path]:
+    """``$SIGP_SCENARIO_DIR`` or the repository's ``configs/scenarios``."""
+    env = os.environ.get("SIGP_SCENARIO_DIR")
+    if env:
+        return Path(env)
+    d = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
+    return d if d.is_dir() else None
+
+
+def scenario_names() -> list[str]:
+    names = set(BUILTIN_SCENARIOS)
+    d = scenario_dir()
+    if d is not None:
+        names.update(p.stem for p in d.glob("*.yaml"))
+    return sorted(names)
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp).replace("typing.", ""))
+
+
+def _coerce(value: Any, tp: Any, key: str, source: str) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin is Union or (hasattr(types, "UnionType") and isinstance(tp, types.UnionType)):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) == 1:
+            return _coerce(value, inner[0], key, source)
+        raise TypeError(f"unsupported type {tp}")  # pragma: no cover
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ValueError(f"{source}: '{key}' must be a mapping, got {value!r}")
+        return _build(tp, value, source, prefix=key + ".")
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{source}: '{key}' must be a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not (
+            isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+        ):
+            raise ValueError(f"{source}: '{key}' must be an integer, got {value!r}")
+        return int(value)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{source}: '{key}' must be true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{source}: '{key}' must be a string, got {value!r}")
+        return value
+    if origin is tuple:
+        if isinstance(value, str) or not isinstance(value, (list, tuple)):
+            raise ValueError(f"{source}: '{key}' must be a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{key}[{i}]", source) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ValueError(f"{source}: '{key}' must have {len(args)} entries, got {value!r}")
+        return tuple(_coerce(v, a, f"{key}[{i}]", source) for i, (v, a) in enumerate(zip(value, args)))
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"{source}: '{key}' must be a mapping, got {value!r}")
+        kt, vt = args
+        return {
+            _coerce(k, kt, f"{key} key", source): _coerce(v, vt, f"{key}.{k}", source)
+            for k, v in value.items()
+        }
+    raise TypeError(f"unsupported field type {_type_name(tp)} for '{key}'")  # pragma: no cover
+
+
+def _build(cls: type, data: dict[str, Any], source: str, prefix: str = "") -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        if key not in fields:
+            raise ValueError(
+                f"{source}: unknown key '{prefix}{key}' for {cls.__name__} "
+                f"(valid keys: {', '.join(sorted(fields))})"
+            )
+        kwargs[key] = _coerce(value, hints[key], prefix + key, source)
+    return cls(**kwargs)
+
+
+def scenario_from_dict(data: dict[str, Any], *, name: str = "", source: str = "<dict>") -> Scenario:
+    """Build a scenario from a mapping with a ``kind`` key (and the kind's fields)."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: a scenario must be a mapping, got {type(data).__name__}")
+    data = dict(data)
+    kind = data.pop("kind", None)
+    if kind is None:
+        raise ValueError(f"{source}: missing key 'kind' (one of: {', '.join(SCENARIO_KINDS)})")
+    if kind not in SCENARIO_KINDS:
+        raise ValueError(f"{source}: unknown kind {kind!r} (valid: {', '.join(SCENARIO_KINDS)})")
+    data.setdefault("name", name or kind)
+    scenario = _build(SCENARIO_KINDS[kind], data, source)
+    scenario.validate()
+    return scenario
+
+
+def _set_nested(data: dict[str, Any], dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    cur = data
+    for p in parts[:-1]:
+        nxt = cur.get(p)
+        if nxt is None:
+            nxt = {}
+            cur[p] = nxt
+        if not isinstance(nxt, dict):
+            raise ValueError(f"override '{dotted}': '{p}' is not a mapping")
+        cur = nxt
+    cur[parts[-1]] = value
+
+
+def apply_overrides(data: dict[str, Any], overrides: Optional[dict[str, Any]]) -> dict[str, Any]:
+    """Return a copy of the raw scenario mapping with dotted-key overrides set
+    (``{"robot.max_speed": 1.2, "num_humans": 10}``)."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for k, v in (overrides or {}).items():
+        _set_nested(out, k, v)
+    return out
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    import yaml
+
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh)
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a scenario file must hold a mapping")
+    return data
+
+
+def load_scenario(name_or_path: Union[str, os.PathLike], overrides: Optional[dict[str, Any]] = None) -> Scenario:
+    """Load a scenario by name (``configs/scenarios/NAME.yaml`` or a built-in)
+    or from a YAML path, then apply dotted-key ``overrides``."""
+    text = str(name_or_path)
+    path: Optional[Path] = None
+    if text.endswith((".yaml", ".yml")) or os.sep in text:
+        path = Path(text)
+        if not path.is_file():
+            raise FileNotFoundError(f"scenario file not found: {path}")
+    else:
+        d = scenario_dir()
+        if d is not None and (d / f"{text}.yaml").is_file():
+            path = d / f"{text}.yaml"
+        elif text not in BUILTIN_SCENARIOS:
+            raise ValueError(f"unknown scenario {text!r}; valid: {', '.join(scenario_names())}")
+    if path is not None:
+        data, source, name = _read_yaml(path), str(path), path.stem
+    else:
+        data, source, name = BUILTIN_SCENARIOS[text], f"<builtin {text}>", text
+    return scenario_from_dict(apply_overrides(data, overrides), name=name, source=source)
