@@ -43,6 +43,12 @@ class SIGPConfig:
     Inference:
         overlap: ``"pointwise"`` | ``"paper-joint"`` | ``"small-radius"``.
         pointwise_method: ``"table"`` (fast interpolation) | ``"exact"`` (quadrature).
+        overlap_substeps: pointwise collision checks per step (``1``: at the
+            steps only; ``s > 1``: ``s - 1`` interpolated times in between).
+        interaction_weight: ``beta`` in ``log alpha = log w + beta sum log Lambda``
+            (1: the paper's joint mixture). Larger values make a likely
+            collision cost more than the robot's detour and progress terms;
+            2 is this project's measured default (README, navigation results).
         selection: ``"star"`` | ``"full"`` | ``"sampled"``.
         num_samples: joint bases drawn by ``"sampled"``.
         max_enumeration: ``"full"`` enumerates exactly up to this many joint
@@ -57,20 +63,24 @@ class SIGPConfig:
     robot_history: int = 2
     robot_radius: float = 0.3
     ped_radius: float = 0.3
-    safety_margin: float = 0.1
+    safety_margin: float = 0.25
     max_speed: float = 1.0
-    ped_intents: Tuple[Tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (1.0, 0.35, -3.0), (1.0, -0.35, -3.0),
-                                                  (0.5, 0.0, -3.0))
-    ped_flex_scales: Tuple[float, ...] = (0.1, 0.4, 0.7, 1.0)
+    ped_intents: Tuple[Tuple[float, ...], ...] = (
+        (1.0, 0.0, 0.0), (1.0, 0.3, -3.0), (1.0, -0.3, -3.0), (1.0, 0.6, -5.0), (1.0, -0.6, -5.0),
+        (0.5, 0.0, -3.0), (0.75, 0.0, -1.5), (1.3, 0.0, -3.0))
+    ped_flex_scales: Tuple[float, ...] = (0.1, 0.3)
     ped_goal_noise: float = 0.5
     robot_speeds: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
-    robot_laterals: Tuple[float, ...] = (-2.0, -1.2, -0.6, -0.2, 0.2, 0.6, 1.2, 2.0)
-    robot_flex_scales: Tuple[float, ...] = (0.25, 1.0)
+    robot_laterals: Tuple[float, ...] = (-3.0, -2.5, -2.0, -1.6, -1.2, -0.8, -0.5, -0.2,
+                                         0.2, 0.5, 0.8, 1.2, 1.6, 2.0, 2.5, 3.0)
+    robot_flex_scales: Tuple[float, ...] = (0.25,)
     robot_goal_noise: float = 0.1
     robot_via_noise: float = 0.3
-    robot_progress_weight: float = 2.0
+    robot_progress_weight: float = 3.0
     overlap: str = "pointwise"
     pointwise_method: str = "table"
+    overlap_substeps: int = 1
+    interaction_weight: float = 2.0
     selection: str = "star"
     num_samples: int = 500
     max_enumeration: int = 200_000
@@ -81,13 +91,13 @@ class SIGPConfig:
         def bad(name: str, why: str) -> None:
             raise ValueError(f"SIGPConfig.{name}: {why}, got {getattr(self, name)!r}")
 
-        for name in ("dt", "max_speed", "ped_goal_noise", "robot_goal_noise", "robot_via_noise"):
+        for name in ("dt", "max_speed", "ped_goal_noise", "robot_goal_noise", "robot_via_noise", "interaction_weight"):
             if not getattr(self, name) > 0:
                 bad(name, "must be > 0")
         for name in ("robot_radius", "ped_radius", "safety_margin"):
             if not getattr(self, name) >= 0:
                 bad(name, "must be >= 0")
-        for name in ("horizon", "history", "robot_history", "num_samples", "max_enumeration"):
+        for name in ("horizon", "history", "robot_history", "num_samples", "max_enumeration", "overlap_substeps"):
             if int(getattr(self, name)) < 1:
                 bad(name, "must be >= 1")
         if self.robot_history > self.history:

@@ -234,6 +234,29 @@ def log_noncollision_small_radius(gap: torch.Tensor, var: torch.Tensor, radius: 
     return torch.log1p(-p.clamp_max(1.0)).clamp_min(_floor())
 
 
+def refine_steps(mean: torch.Tensor, var: torch.Tensor, substeps: int) -> Tuple[torch.Tensor, torch.Tensor]:
+    """Insert ``substeps - 1`` linearly interpolated points between consecutive
+    steps: ``mean (..., T, 2)``, ``var (..., T)`` -> ``(..., T', 2)``, ``(..., T')``
+    with ``T' = (T - 1) substeps + 1``. The collision check then looks at
+    ``substeps`` times per step (the paper's "there exists a time at which
+    the trajectories meet", at a finer resolution)."""
+    if substeps <= 1:
+        return mean, var
+    t = mean.shape[-2]
+    frac = torch.arange(substeps, dtype=mean.dtype, device=mean.device) / substeps  # shape: (s,)
+    m0 = mean[..., :-1, :].unsqueeze(-2)  # shape: (..., T-1, 1, 2)
+    m1 = mean[..., 1:, :].unsqueeze(-2)
+    mid = m0 + (m1 - m0) * frac.unsqueeze(-1)  # shape: (..., T-1, s, 2)
+    v0 = var[..., :-1].unsqueeze(-1)
+    v1 = var[..., 1:].unsqueeze(-1)
+    vmid = v0 + (v1 - v0) * frac  # shape: (..., T-1, s)
+    lead_m = list(mean.shape[:-2])
+    lead_v = list(var.shape[:-1])
+    fine_m = torch.cat((mid.reshape(lead_m + [(t - 1) * substeps, 2]), mean[..., -1:, :]), -2)
+    fine_v = torch.cat((vmid.reshape(lead_v + [(t - 1) * substeps]), var[..., -1:]), -1)
+    return fine_m, fine_v
+
+
 def log_overlap_marginals(mean_a: torch.Tensor, var_a: torch.Tensor,
                           mean_b: torch.Tensor, var_b: torch.Tensor,
                           radius: float, mode: str = "pointwise", method: str = "exact",

@@ -11,7 +11,7 @@ from .bases import Bases, HeuristicProposer, constant_velocity_estimate, pedestr
 from .config import SIGPConfig
 from .kernels import TimeKernel
 from .numerics import inv_softplus
-from .overlap import log_overlap_marginals, log_overlap_paper_joint, noncollision_table
+from .overlap import log_overlap_marginals, log_overlap_paper_joint, noncollision_table, refine_steps
 from .select import argmax_star, coordinate_ascent, enumerate_full, logsumexp_star, select_sampled
 from .validate import check_scene
 
@@ -111,8 +111,12 @@ class SIGPPlanner(nn.Module):
         if cfg.overlap == "paper-joint":
             return log_overlap_paper_joint(rm, robot.cov.unsqueeze(-3).unsqueeze(-3), pm, peds.cov.unsqueeze(-5))
         table = noncollision_table(rm.dtype, rm.device) if cfg.pointwise_method == "table" else None
-        rv = robot.var.unsqueeze(-2).unsqueeze(-2)  # shape: (..., L, 1, 1, T)
-        pv = peds.var.unsqueeze(-4)  # shape: (..., 1, n, K, T)
+        r_mean, r_var = refine_steps(robot.mean, robot.var, cfg.overlap_substeps)
+        p_mean, p_var = refine_steps(peds.mean, peds.var, cfg.overlap_substeps)
+        rm = r_mean.unsqueeze(-3).unsqueeze(-3)  # shape: (..., L, 1, 1, T', 2)
+        pm = p_mean.unsqueeze(-5)  # shape: (..., 1, n, K, T', 2)
+        rv = r_var.unsqueeze(-2).unsqueeze(-2)  # shape: (..., L, 1, 1, T')
+        pv = p_var.unsqueeze(-4)  # shape: (..., 1, n, K, T')
         return log_overlap_marginals(rm, rv, pm, pv, cfg.contact_distance, cfg.overlap, cfg.pointwise_method, table)
 
     def log_lambda_peds(self, peds: Bases) -> torch.Tensor:
@@ -124,8 +128,11 @@ class SIGPPlanner(nn.Module):
             return log_overlap_paper_joint(a_m, peds.cov.unsqueeze(-3).unsqueeze(-3), b_m,
                                            peds.cov.unsqueeze(-5).unsqueeze(-5))
         table = noncollision_table(a_m.dtype, a_m.device) if cfg.pointwise_method == "table" else None
-        a_v = peds.var.unsqueeze(-2).unsqueeze(-2)  # shape: (..., n, K, 1, 1, T)
-        b_v = peds.var.unsqueeze(-4).unsqueeze(-4)  # shape: (..., 1, 1, n, K, T)
+        f_mean, f_var = refine_steps(peds.mean, peds.var, cfg.overlap_substeps)
+        a_m = f_mean.unsqueeze(-3).unsqueeze(-3)  # shape: (..., n, K, 1, 1, T', 2)
+        b_m = f_mean.unsqueeze(-5).unsqueeze(-5)  # shape: (..., 1, 1, n, K, T', 2)
+        a_v = f_var.unsqueeze(-2).unsqueeze(-2)  # shape: (..., n, K, 1, 1, T')
+        b_v = f_var.unsqueeze(-4).unsqueeze(-4)  # shape: (..., 1, 1, n, K, T')
         return log_overlap_marginals(a_m, a_v, b_m, b_v, 2.0 * cfg.ped_radius, cfg.overlap,
                                      cfg.pointwise_method, table)
 
@@ -178,7 +185,7 @@ class SIGPPlanner(nn.Module):
         valid = pm.any(-1)  # shape: (B, n)
         robot = self.robot_bases(rh, rg)
         peds = self.pedestrian_bases(ph, pm)
-        log_lam = self.log_lambda(robot, peds)  # shape: (B, L, n, K)
+        log_lam = cfg.interaction_weight * self.log_lambda(robot, peds)  # shape: (B, L, n, K)
         log_z, _ = logsumexp_star(robot.log_w, peds.log_w, log_lam, valid)
         methods: List[str] = []
         if cfg.selection == "star":
@@ -207,7 +214,7 @@ class SIGPPlanner(nn.Module):
     def _select_full(self, robot: Bases, peds: Bases, log_lam: torch.Tensor, valid: torch.Tensor
                      ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, List[str]]:
         cfg = self.config
-        lam_pp = self.log_lambda_peds(peds)  # shape: (B, n, K, n, K)
+        lam_pp = cfg.interaction_weight * self.log_lambda_peds(peds)  # shape: (B, n, K, n, K)
         l_star, k_star, _ = argmax_star(robot.log_w, peds.log_w, log_lam, valid)
         ls, ks, ss, methods = [], [], [], []
         big_l = robot.log_w.shape[-1]
