@@ -34,15 +34,18 @@ def inv_softplus(x: torch.Tensor) -> torch.Tensor:
 def cholesky_jitter(matrix: torch.Tensor) -> torch.Tensor:
     """Lower Cholesky factor of symmetric PSD ``matrix`` (..., C, C) with jitter.
 
-    The jitter is ``jitter(dtype)`` times the mean diagonal; if the factorisation
-    still fails it is raised tenfold up to three times, then an error is raised.
+    float64 first tries without jitter; then the jitter is ``jitter(dtype)``
+    times the mean diagonal (at least 1), raised tenfold up to three times
+    while the factorisation fails, then an error is raised.
     """
     c = matrix.shape[-1]
     scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
     eye = torch.eye(c, dtype=matrix.dtype, device=matrix.device)
     base = jitter(matrix.dtype)
-    for attempt in range(4):
-        j = base * (10.0 ** attempt)
+    # float64 first tries no jitter at all (exact where the matrix is PD)
+    first = 0 if matrix.dtype == torch.float64 else 1
+    for attempt in range(first, 5):
+        j = base * (10.0 ** (attempt - 1)) if attempt > 0 else 0.0
         chol, info = torch.linalg.cholesky_ex(matrix + (j * scale)[..., None, None] * eye)
         if bool((info == 0).all()):
             return chol

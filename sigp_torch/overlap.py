@@ -29,7 +29,7 @@ from typing import Dict, List, Optional, Tuple
 
 import torch
 
-from .numerics import LOG_PROB_FLOOR, eps, jitter, tiny
+from .numerics import LOG_PROB_FLOOR, cholesky_jitter, eps, tiny
 
 #: Half-width, in standard deviations, of the Rice density window integrated;
 #: pairs farther apart than this (relative to their spread) are skipped.
@@ -49,13 +49,18 @@ def _quad_panels() -> int:
     return 2
 
 
-def _quad_nodes() -> List[float]:
-    """16-point Gauss-Legendre nodes on [0, 1] (numpy.polynomial.legendre.leggauss)."""
-    return [0.005299532504175031, 0.0277124884633837, 0.06718439880608412, 0.1222977958224985, 0.19106187779867811, 0.2709916111713863, 0.35919822461037054, 0.4524937450811813, 0.5475062549188188, 0.6408017753896295, 0.7290083888286136, 0.8089381222013219, 0.8777022041775016, 0.9328156011939159, 0.9722875115366163, 0.994700467495825]
+def _gauss_legendre(n: int, dtype: torch.dtype, device: torch.device) -> Tuple[torch.Tensor, torch.Tensor]:
+    """Gauss-Legendre nodes and weights on ``[0, 1]`` by Golub-Welsch, in float64.
 
-
-def _quad_weights() -> List[float]:
-    return [0.013576229705877088, 0.031126761969323728, 0.0475792558412463, 0.062314485627767036, 0.07479799440828835, 0.08457825969750132, 0.09130170752246182, 0.09472530522753432, 0.09472530522753432, 0.09130170752246182, 0.08457825969750132, 0.07479799440828835, 0.062314485627767036, 0.0475792558412463, 0.031126761969323728, 0.013576229705877088]
+    (Computed rather than written as float literals: TorchScript rounds
+    ``torch.tensor(list_of_floats)`` through float32.)
+    """
+    k = torch.arange(1, n, dtype=torch.float64, device=device)
+    beta = k / torch.sqrt(4.0 * k * k - 1.0)
+    jac = torch.diag_embed(beta, offset=1) + torch.diag_embed(beta, offset=-1)
+    x, v = torch.linalg.eigh(jac)
+    w = 2.0 * v[0] ** 2
+    return (0.5 * (x + 1.0)).to(dtype), (0.5 * w).to(dtype)
 
 
 def _table_step() -> float:
@@ -98,8 +103,7 @@ def log_noncollision_normalised(a: torch.Tensor, b: torch.Tensor) -> torch.Tenso
     standard deviation. Accurate to ~1e-10 (float64) wherever the result is
     above -20; below, finite, decreasing and floored at ``LOG_PROB_FLOOR``.
     """
-    nodes = torch.tensor(_quad_nodes(), dtype=a.dtype, device=a.device)
-    weights = torch.tensor(_quad_weights(), dtype=a.dtype, device=a.device)
+    nodes, weights = _gauss_legendre(16, a.dtype, a.device)
     lo = (a - _reach()).clamp_min(0.0)
     hi = a + _reach()
     inside_hi = torch.minimum(b, hi)
@@ -293,14 +297,13 @@ def log_overlap_paper_joint(mean_a: torch.Tensor, cov_a: torch.Tensor,
     diff = mean_a - mean_b  # shape: (..., T, 2)
     cov = cov_a + cov_b  # shape: (..., T, T)
     t = cov.shape[-1]
-    eye = torch.eye(t, dtype=cov.dtype, device=cov.device)
-    chol = torch.linalg.cholesky(cov + jitter(cov.dtype) * eye)
+    chol = cholesky_jitter(cov)
     chol, diff = _broadcast_chol(chol, diff)
     z = torch.linalg.solve_triangular(chol, diff, upper=False)  # shape: (..., T, 2)
     d2 = (z * z).sum((-1, -2))
     logdet = 2.0 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)  # of the T x T block
     log_w = -t * math.log(2.0 * math.pi) - logdet  # D = 2T, |S| = |cov|^2
-    log_sep = torch.log(-torch.expm1(-0.5 * d2).clamp_min(0.0)).clamp_min(_floor())
+    log_sep = torch.log((-torch.expm1(-0.5 * d2)).clamp_min(tiny(d2.dtype))).clamp_min(_floor())
     return log_w + log_sep
 
 

@@ -203,7 +203,11 @@ def coordinate_ascent(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_l
             c = log_w_peds[i] + log_lambda[l_cur, i]  # shape: (K,)
             for j in range(n):
                 if j != i and bool(mask[j]):
-                    c = c + log_lambda_peds[i, :, j, ks[j]]
+                    # the pair (min, max) as ``joint_score`` reads it
+                    if i < j:
+                        c = c + log_lambda_peds[i, :, j, ks[j]]
+                    else:
+                        c = c + log_lambda_peds[j, ks[j], i, :]
             k_new = int(c.argmax())
             if k_new != int(ks[i]) and bool(c[k_new] > c[ks[i]]):
                 ks[i] = k_new
