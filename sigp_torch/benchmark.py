@@ -115,6 +115,7 @@ def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int =
     prof_scene = random_scene(profile_n, cfg.history, cfg.dt, seed=7)
     return {"threads": threads, "config": cfg.to_dict(), "scenes_per_n": scenes, "rows": rows,
             "profile": {"n": profile_n, "stages_ms": stage_profile(star, prof_scene)},
+            "export_latency": export_latency(star, n=profile_n),
             "torch": torch.__version__}
 
 
@@ -133,8 +134,51 @@ def markdown(result: Dict) -> str:
     lines.append("")
     lines.append(f"Stage profile at n={prof['n']} (median ms): " + ", ".join(
         f"{k} {v:.2f}" for k, v in prof["stages_ms"].items()))
+    lat = result.get("export_latency")
+    if lat:
+        parts = [f"{k[:-3]} {v:.2f}" for k, v in lat.items() if k.endswith("_ms") and v is not None]
+        lines.append(f"Latency at n={lat['n']}, one thread (median ms per plan): " + ", ".join(parts))
     return "\n".join(lines)
 
 
 def _replace_config(cfg: SIGPConfig, **kw) -> SIGPConfig:
     return dataclasses.replace(cfg, **kw)
+
+
+def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: int = 30) -> Dict:
+    """Median milliseconds per plan at ``n`` pedestrians on one thread, on the
+    same scenes, for the eager planner (``plan``), its TorchScript export and
+    its ``torch.export`` program (``sigp_torch.export``).
+
+    Returns ``{"n", "threads": 1, "scenes", "runs", "eager_ms", "scripted_ms",
+    "exported_ms"}``; a format that cannot be exported (e.g. ``torch.export``
+    with selection "sampled") gives ``None`` and its reason under ``"<name>_error"``.
+    """
+    from .export import ExportError, export_program, export_torchscript
+
+    cfg = planner.config
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        scene_list = [random_scene(n, cfg.history, cfg.dt, seed=14_000 + s, dtype=cfg.torch_dtype)
+                      for s in range(scenes)]
+        runners = {"eager": lambda sc: planner.plan(*sc)}
+        result: Dict = {"n": n, "threads": 1, "scenes": scenes}
+        for name, build in (("scripted", export_torchscript), ("exported", lambda p: export_program(p).module())):
+            try:
+                runners[name] = build(planner)
+            except ExportError as err:
+                result[f"{name}_ms"] = None
+                result[f"{name}_error"] = str(err)
+        reps = max(3, repeats // scenes)
+        with torch.no_grad():
+            for name, fn in runners.items():
+                call = (lambda sc, f=fn: f(*sc)) if name != "eager" else fn
+                ts: List[float] = []
+                for sc in scene_list:
+                    ts += _times(lambda: call(sc), reps, warmup=2)
+                result[f"{name}_ms"] = 1e3 * statistics.median(ts)
+                result["runs"] = len(ts)
+    finally:
+        torch.set_num_threads(old_threads)
+    return result

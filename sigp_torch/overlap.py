@@ -160,8 +160,7 @@ def log_noncollision_table(a: torch.Tensor, b: torch.Tensor, table: torch.Tensor
     """Fast ``log P(|Z| > b)``: bilinear interpolation in ``table``.
 
     Valid for ``b <= 36`` (standard deviation above ``radius / 36``) and
-    ``a <= 46``; ``log_noncollision`` sends pairs outside that range to the
-    exact quadrature.
+    ``a <= 42``; beyond, ``_per_step`` uses ``log_noncollision_asymptotic``.
     """
     ca = table.shape[0]
     cb = table.shape[1]
@@ -178,6 +177,15 @@ def log_noncollision_table(a: torch.Tensor, b: torch.Tensor, table: torch.Tensor
     return (smooth - 0.5 * over * over).clamp(_floor(), 0.0)
 
 
+def log_noncollision_asymptotic(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``log P(|Z| > b)`` for large ``a`` (tight spread): the radial distance is
+    then nearly ``N(a + 1 / (2 a), 1)``, so ``log Phi(a + 1 / (2 a) - b)``.
+    Used by the table method beyond its edge (``b > 36``), where it is within
+    0.03 absolute / 0.3% relative of the quadrature (``tests/test_overlap.py``)."""
+    x = a + 0.5 / a.clamp_min(1.0) - b
+    return torch.special.log_ndtr(x).clamp(_floor(), 0.0)
+
+
 def _per_step(a: torch.Tensor, b: torch.Tensor, method: str, table: Optional[torch.Tensor]) -> torch.Tensor:
     """``log P(|Z| > b)`` for normalised ``a, b`` by ``method``; far entries 0."""
     if method == "exact":
@@ -185,10 +193,8 @@ def _per_step(a: torch.Tensor, b: torch.Tensor, method: str, table: Optional[tor
     elif method == "table":
         if table is None:
             raise ValueError("method='table' needs the interpolation table")
-        vals = log_noncollision_table(a, b, table)
-        off = b > _table_b_max()
-        if bool(off.any()):
-            vals = vals.masked_scatter(off, log_noncollision_normalised(a[off], b[off]))
+        vals = torch.where(b > _table_b_max(), log_noncollision_asymptotic(a, b),
+                           log_noncollision_table(a, b, table))
     else:
         raise ValueError("unknown pointwise method '" + method + "' (valid: 'exact', 'table')")
     return torch.where((a - b) < _reach_for(method), vals, torch.zeros_like(vals))
