@@ -11,7 +11,8 @@ position at step ``tau`` is ``Delta ~ N(mu_a - mu_b, s I_2)`` with
     ``"exact"`` integrates the Rice density by composite Gauss-Legendre
     quadrature (the reference, float64-accurate to ~1e-10); method
     ``"table"`` interpolates a precomputed table of ``log(1 - P)`` (fast
-    path, absolute error below 2e-3 per step, see ``tests/test_overlap.py``).
+    path: per step within ``5e-3 |exact| + 1.5e-3`` where the exact value is
+    above -20, largest absolute error 0.025 near -20; ``tests/test_overlap.py``).
     Far pairs contribute exactly 0 and are skipped.
 ``"paper-joint"``
     the paper's whole-trajectory formula, ``log(w (1 - exp(-d2 / 2)))`` with
@@ -114,7 +115,9 @@ def log_noncollision_normalised(a: torch.Tensor, b: torch.Tensor) -> torch.Tenso
     overshoot = (b - a).clamp_min(1.0)
     q_hi = torch.maximum(hi, cut + _reach() / overshoot)
     q_out = _rice_integral(a, cut, q_hi, nodes, weights)
-    from_q = torch.log(q_out.clamp_min(tiny(a.dtype)))
+    # (an underflowed Q gives the floor in every dtype, not log(tiny))
+    from_q = torch.where(q_out > tiny(a.dtype), torch.log(q_out.clamp_min(tiny(a.dtype))),
+                         torch.full_like(q_out, _floor()))
     from_p = torch.log1p(-p_in.clamp(0.0, 0.5))
     out = torch.where(q_out < 0.5, from_q, from_p)
     return out.clamp_min(_floor())
@@ -146,13 +149,12 @@ def noncollision_table(dtype: torch.dtype, device: torch.device) -> torch.Tensor
     """
     key = str(dtype) + str(device)
     if key not in _TABLE_CACHE:
-        base_key = str(dtype) + "cpu"
-        if base_key not in _TABLE_CACHE:
+        if "packed-float64" not in _TABLE_CACHE:
             g = _build_table(torch.float64)
             v00, v10, v01, v11 = g[:-1, :-1], g[1:, :-1], g[:-1, 1:], g[1:, 1:]
             packed = torch.stack((v00, v10 - v00, v01 - v00, v11 - v10 - v01 + v00), -1)
-            _TABLE_CACHE[base_key] = packed.to(dtype).contiguous()
-        _TABLE_CACHE[key] = _TABLE_CACHE[base_key].to(device)
+            _TABLE_CACHE["packed-float64"] = packed.contiguous()
+        _TABLE_CACHE[key] = _TABLE_CACHE["packed-float64"].to(dtype=dtype, device=device)
     return _TABLE_CACHE[key]
 
 

@@ -268,8 +268,10 @@ def test_smoke_sigp_planners(planner):
     ctrl.reset(C.EpisodeInfo("x", 0, 0.25, 10.0, np.zeros(2), np.ones(2), 0.3, 1.0, 1.0, 0.3, 0.3))
     if planner == "sigp-paper":
         assert (ctrl.config.overlap, ctrl.config.selection) == ("paper-joint", "sampled")
+        assert ctrl.config.interaction_weight == 1.0
     if planner == "predict-then-act":
-        assert ctrl.config.ped_intents == ((1.0, 0.0),) and ctrl.config.ped_flex_scales == (1.0,)
+        assert ctrl.config.ped_intents == ((1.0, 0.0),) and ctrl.config.ped_flex_scales == (0.3,)
+        assert ctrl.config.num_ped_bases == 1
 
 
 @pytest.mark.skipif(not _sigp_available(), reason="sigp_torch.SIGPPlanner not available")
