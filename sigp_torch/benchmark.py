@@ -6,7 +6,6 @@ where it finishes, brute-force enumeration of all ``L K^n`` joint bases of the
 same (star) objective. Reports the median and spread per case and the
 objective each reached on the same scenes.
 """
-import dataclasses
 import statistics
 import time
 from typing import Dict, List, Optional
@@ -51,8 +50,7 @@ def stage_profile(planner: SIGPPlanner, scene, repeats: int = 20) -> Dict[str, f
         rb = planner.robot_bases(rh_, rg_)
         pb = planner.pedestrian_bases(ph_, pm_)
         stages["log_overlap"] = statistics.median(_times(lambda: planner.log_lambda(rb, pb), repeats))
-        lam = planner.log_lambda(rb, pb)
-        valid = pm_.any(-1)
+        _, _, lam, valid = planner.joint_terms(rh_, rg_, ph_, pm_)
         stages["argmax_star"] = statistics.median(_times(lambda: argmax_star(rb.log_w, pb.log_w, lam, valid), repeats))
         stages["logsumexp_star"] = statistics.median(
             _times(lambda: logsumexp_star(rb.log_w, pb.log_w, lam, valid), repeats))
@@ -95,10 +93,8 @@ def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int =
                 rh, rg, ph, pm = check_scene(*sc, cfg.torch_dtype)[:4]
                 with torch.no_grad():
                     t0 = time.perf_counter()
-                    rb = star.robot_bases(rh, rg)
-                    pb = star.pedestrian_bases(ph, pm)
-                    lam = star.log_lambda(rb, pb)
-                    _, _, s = enumerate_full(rb.log_w[0], pb.log_w[0], lam[0], None, pm[0].any(-1))
+                    rb, pb, lam, valid = star.joint_terms(rh, rg, ph, pm)
+                    _, _, s = enumerate_full(rb.log_w[0], pb.log_w[0], lam[0], None, valid[0])
                     ts.append(time.perf_counter() - t0)
                 objective["brute-force"].append(float(s))
             rows.append({"n": n, "selection": "brute-force", "L": cfg.num_robot_bases, "K": cfg.num_ped_bases,
@@ -109,6 +105,9 @@ def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int =
             rows.append({"n": n, "selection": "brute-force", "joint_bases": joint, "skipped": True,
                          "reason": f"L*K^n = {joint:.3g} joint bases > limit {brute_force_limit:.3g}"})
         for r in rows:
+            if r["n"] == n and r["selection"] == "brute-force" and not r.get("skipped"):
+                r["equals_star_on_every_scene"] = all(
+                    abs(a - b) <= 1e-4 * max(1.0, abs(b)) for a, b in zip(objective["star"], objective["brute-force"]))
             if r["n"] == n and r["selection"] == "sampled":
                 r["star_ge_sampled_on_every_scene"] = all(
                     a >= b - 1e-4 * max(1.0, abs(b)) for a, b in zip(objective["star"], objective["sampled"]))
@@ -141,8 +140,6 @@ def markdown(result: Dict) -> str:
     return "\n".join(lines)
 
 
-def _replace_config(cfg: SIGPConfig, **kw) -> SIGPConfig:
-    return dataclasses.replace(cfg, **kw)
 
 
 def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: int = 30) -> Dict:

@@ -177,7 +177,12 @@ class SIGPPlanner(nn.Module):
         out.seconds = time.perf_counter() - start
         return out
 
-    def _plan_checked(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> PlanOutput:
+    def joint_terms(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor
+                    ) -> Tuple[Bases, Bases, torch.Tensor, torch.Tensor]:
+        """The terms of the star joint mixture for checked inputs (``check_scene``):
+        robot bases ``(..., L, ...)``, pedestrian bases ``(..., n, K, ...)``, the
+        weighted log-overlaps ``beta log Lambda (..., L, n, K)`` and the mask of
+        observed pedestrians ``(..., n)``. Every selection mode scores these."""
         cfg = self.config
         m = min(cfg.history, ph.shape[-2])
         pm = pm[..., -m:]
@@ -186,6 +191,11 @@ class SIGPPlanner(nn.Module):
         robot = self.robot_bases(rh, rg)
         peds = self.pedestrian_bases(ph, pm)
         log_lam = cfg.interaction_weight * self.log_lambda(robot, peds)  # shape: (B, L, n, K)
+        return robot, peds, log_lam, valid
+
+    def _plan_checked(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> PlanOutput:
+        cfg = self.config
+        robot, peds, log_lam, valid = self.joint_terms(rh, rg, ph, pm)
         log_z, _ = logsumexp_star(robot.log_w, peds.log_w, log_lam, valid)
         methods: List[str] = []
         if cfg.selection == "star":
