@@ -41,8 +41,6 @@ def check_scene(robot_history, robot_goal, peds_history, peds_mask, dtype: torch
     lead = 1 if batched else 0
     if not batched:
         rh, rg, ph = rh.unsqueeze(0), rg.unsqueeze(0), ph.unsqueeze(0)
-        if ph.dim() == 3 and ph.shape[1] == 0:  # n = 0 given as (0, m, 2) or (0,)
-            pass
     if rh.dim() != 3 or rh.shape[-1] != 2 or rh.shape[-2] < 1:
         raise ValueError(f"robot_history: expected shape {'(B, m, 2)' if batched else '(m, 2)'} with m >= 1, "
                          f"got {tuple(rh.shape[1 - lead:])}")
