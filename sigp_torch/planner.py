@@ -243,6 +243,15 @@ class SIGPPlanner(nn.Module):
             ss.append(s_b)
         return torch.stack(ls), torch.stack(ks), torch.stack(ss), methods
 
+    @classmethod
+    def from_checkpoint(cls, path=None, **config_changes) -> "SIGPPlanner":
+        """A planner from a checkpoint file (tensors + config, ``weights_only``
+        loadable); ``None``: the shipped default (``checkpoints/default.pt``).
+        ``config_changes`` are applied with ``dataclasses.replace``."""
+        from .checkpoint import load_planner
+
+        return load_planner(path, **config_changes)
+
     def replace(self, **changes) -> "SIGPPlanner":
         """A planner with ``dataclasses.replace(config, **changes)`` and these learned parameters."""
         new = SIGPPlanner(dataclasses.replace(self.config, **changes))

@@ -1,0 +1,573 @@
+"""Learning the sIGP priors (SIGP.md section 7): plain ``nn.Module`` s, no Lightning.
+
+* ``LearnedProposer``: maps each pedestrian's normalised history (and,
+  optionally, its neighbours' current positions and velocities) to ``I`` goal
+  proposals with log-priors. Drop-in replacement of ``HeuristicProposer``
+  (same ``forward``); initialised to a fan of goals around the
+  constant-velocity endpoint, so that an untrained one behaves like the
+  heuristic fan.
+* ``joint_terms`` / ``joint_log_likelihood`` / ``crowd_posterior``: the star
+  joint mixture of one robot (the "ego") and a crowd, its exact log-likelihood
+  of the true futures and the posterior over each crowd member's bases.
+* ``JointNLL``: the training objective on a batch of windows; one agent of
+  each window (the ego, index 0 by default) plays the robot conditioned on a
+  goal taken from its own track (its position at the last step of the
+  window), the others are the crowd (never given their goals).
+
+The likelihood (SIGP.md section 7, star factorisation)::
+
+    p(y_R, y_1..y_n) = (1/Z) sum_l w_l N(y_R; l) prod_i sum_k w_ik Lambda_lik N(y_i; ik)
+    Z = sum_l w_l prod_i sum_k w_ik Lambda_lik
+
+``N(y; b)`` is the density of the observed future positions under basis
+``b = N(mu_b, I_2 (x) alpha_b K_b)``; unobserved future steps of a crowd
+member are marginalised exactly (dropped from its Gaussian), a crowd member
+with no observed history has no bases and is left out. The loss is reported in
+nats per agent per observed future step (a 2-D position counts as one step).
+"""
+import math
+from typing import Dict, NamedTuple, Optional, Sequence, Tuple
+
+import torch
+from torch import nn
+
+from .bases import Bases, last_observed
+from .select import logsumexp_star
+
+#: The fan the proposer starts from: speed factors x lateral offsets (in units
+#: of the constant-velocity distance), 4 x 5 = 20 goals.
+FAN_SPEEDS: Tuple[float, ...] = (0.6, 0.8, 1.0, 1.2)
+FAN_LATERALS: Tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
+#: Floor (m) of the distance unit of a speed-normalised proposer.
+SPEED_FLOOR: float = 0.5
+
+
+def fan_intents(speeds: Sequence[float] = FAN_SPEEDS,
+                laterals: Sequence[float] = FAN_LATERALS) -> Tuple[Tuple[float, float], ...]:
+    """The heuristic fan as ``HeuristicProposer`` intents ``(speed_factor, turn_angle)``.
+
+    A goal at ``speed * (1, lateral)`` (constant-velocity frame, in units of the
+    constant-velocity distance) is the endpoint scaled by
+    ``speed * sqrt(1 + lateral^2)`` and turned by ``atan(lateral)``.
+    """
+    return tuple((float(s * math.sqrt(1.0 + q * q)), float(math.atan(q))) for s in speeds for q in laterals)
+
+
+def _fan_offsets(num_intents: int) -> torch.Tensor:
+    """``(I, 2)`` initial goals in the constant-velocity frame (units of its distance)."""
+    fan = [(s, q * s) for s in FAN_SPEEDS for q in FAN_LATERALS]
+    if num_intents <= len(fan):
+        # spread the chosen ones over the fan: straight ones first
+        order = sorted(range(len(fan)), key=lambda j: (abs(fan[j][1]) > 0, abs(fan[j][0] - 1.0), abs(fan[j][1])))
+        pick = sorted(order[:num_intents])
+        return torch.tensor([fan[j] for j in pick], dtype=torch.float64)
+    extra = [(1.0 + 0.1 * (j // 2 + 1) * (1 if j % 2 else -1), 0.0) for j in range(num_intents - len(fan))]
+    return torch.tensor(fan + extra, dtype=torch.float64)
+
+
+def _frame(current: torch.Tensor, endpoint: torch.Tensor, history: torch.Tensor,
+           mask: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+    """Heading unit vector ``(..., 2)`` and constant-velocity distance ``(...)``.
+
+    Heading: towards the constant-velocity endpoint; for (nearly) standing
+    agents, the direction of their last observed displacement, else ``+x``.
+    """
+    d = endpoint - current
+    dist = torch.sqrt((d * d).sum(-1) + 1e-12)
+    m = history.shape[-2]
+    last = last_observed(history, mask)
+    if m > 1:
+        prev = last_observed(history[..., :-1, :], mask[..., :-1])
+        disp = last - prev
+        has = mask[..., :-1].any(-1) & mask.any(-1)
+        disp = torch.where(has.unsqueeze(-1), disp, torch.zeros_like(disp))
+    else:
+        disp = torch.zeros_like(last)
+    dn = torch.sqrt((disp * disp).sum(-1) + 1e-12)
+    x_axis = torch.zeros_like(d)
+    x_axis[..., 0] = 1.0
+    alt = torch.where((dn > 1e-3).unsqueeze(-1), disp / dn.unsqueeze(-1), x_axis)
+    unit = torch.where((dist > 0.05).unsqueeze(-1), d / dist.unsqueeze(-1), alt)
+    return unit.detach(), dist
+
+
+def _rotate_in(v: torch.Tensor, unit: torch.Tensor) -> torch.Tensor:
+    """World vectors ``(..., 2)`` into the frame whose x axis is ``unit``."""
+    ux, uy = unit[..., 0], unit[..., 1]
+    return torch.stack((ux * v[..., 0] + uy * v[..., 1], -uy * v[..., 0] + ux * v[..., 1]), -1)
+
+
+def _rotate_out(v: torch.Tensor, unit: torch.Tensor) -> torch.Tensor:
+    """Frame vectors ``(..., 2)`` back to the world."""
+    ux, uy = unit[..., 0], unit[..., 1]
+    return torch.stack((ux * v[..., 0] - uy * v[..., 1], uy * v[..., 0] + ux * v[..., 1]), -1)
+
+
+class LearnedProposer(nn.Module):
+    """Intention-proposal network: ``I`` goals and log-priors per pedestrian.
+
+    Each pedestrian's history is expressed in its own frame (origin: the
+    GP's estimate of its position now; x axis: towards its constant-velocity
+    endpoint), so the network is invariant to translation and rotation. Goal
+    ``i`` in that frame is ``dist * (a0_i + a_i) + b_i``: ``a0`` is the
+    heuristic fan (speed x lateral, in units of the constant-velocity distance
+    ``dist``), ``a_i, b_i`` (metres) and the log-prior logits come from an MLP
+    whose output layer starts at (nearly) zero, so an untrained proposer is the fan.
+
+    With ``social=True`` the MLP also reads a pooled summary of the other
+    pedestrians of the same scene (their position and velocity relative to the
+    agent, in its frame; pedestrians more than ``social_range`` metres away
+    are ignored). The robot is not among them (its influence is the sIGP
+    interaction term).
+
+    Args:
+        num_intents: ``I`` goal proposals per pedestrian.
+        hidden: width of the MLP.
+        depth: hidden layers of the MLP (>= 1).
+        history: number of history steps read (the last ones).
+        social: read the neighbours.
+        social_hidden: width of the neighbour encoder.
+        social_range: neighbour cut-off (m).
+        horizon_s: time from now to the goal (s), scales the velocity features.
+        speed_normalised: express the agent's own history, its goal offsets
+            and the neighbours' velocities in units of its constant-velocity
+            distance ``s = sqrt(dist^2 + 0.5^2)`` instead of metres, so that
+            the network sees a faster walker (or a recording whose time step
+            is longer than labelled, like ETH's) as it sees a slower one;
+            goal ``i`` is then ``dist * (a0_i + a_i) + s * b_i``.
+    """
+
+    def __init__(self, num_intents: int = 20, hidden: int = 128, depth: int = 2, history: int = 8,
+                 social: bool = True, social_hidden: int = 32, social_range: float = 6.0,
+                 horizon_s: float = 4.8, speed_normalised: bool = False) -> None:
+        super().__init__()
+        if num_intents < 1 or hidden < 1 or depth < 1 or history < 1:
+            raise ValueError("LearnedProposer: num_intents, hidden, depth and history must be >= 1")
+        self.num_intents = int(num_intents)
+        self.history = int(history)
+        self.social = bool(social)
+        self.social_range = float(social_range)
+        self.horizon_s = float(horizon_s)
+        self.speed_normalised = bool(speed_normalised)
+        self.spec_kwargs = {"num_intents": int(num_intents), "hidden": int(hidden), "depth": int(depth),
+                            "history": int(history), "social": bool(social), "social_hidden": int(social_hidden),
+                            "social_range": float(social_range), "horizon_s": float(horizon_s),
+                            "speed_normalised": bool(speed_normalised)}
+        n_in = 3 * self.history + 2
+        if self.social:
+            self.social_net = nn.Sequential(nn.Linear(6, social_hidden), nn.SiLU(),
+                                            nn.Linear(social_hidden, social_hidden), nn.SiLU())
+            n_in += social_hidden
+        layers = []
+        width = n_in
+        for _ in range(depth):
+            layers += [nn.Linear(width, hidden), nn.SiLU()]
+            width = hidden
+        self.trunk = nn.Sequential(*layers)
+        self.head = nn.Linear(hidden, 5 * self.num_intents)
+        nn.init.normal_(self.head.weight, std=1e-3)  # ~0, but every weight gets a gradient
+        nn.init.zeros_(self.head.bias)
+        self._fan = _fan_offsets(self.num_intents)  # float64 constant, cast per call
+
+    def spec(self) -> Dict[str, object]:
+        """Plain description (for checkpoints): ``{"name": "learned", "kwargs": {...}}``."""
+        return {"name": "learned", "kwargs": dict(self.spec_kwargs)}
+
+    def features(self, history: torch.Tensor, mask: torch.Tensor, current: torch.Tensor,
+                 endpoint: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """MLP input ``(..., n, F)``, heading ``(..., n, 2)`` and distance ``(..., n)``."""
+        m = self.history
+        if history.shape[-2] < m:  # pad at the front (unobserved)
+            pad = m - history.shape[-2]
+            history = torch.cat((history.new_zeros(history.shape[:-2] + (pad, 2)), history), -2)
+            mask = torch.cat((mask.new_zeros(mask.shape[:-1] + (pad,)), mask), -1)
+        history = history[..., -m:, :]
+        mask = mask[..., -m:]
+        unit, dist = _frame(current, endpoint, history, mask)
+        local = _rotate_in(history - current.unsqueeze(-2), unit.unsqueeze(-2))  # shape: (..., n, m, 2)
+        maskf = mask.to(local.dtype)
+        if self.speed_normalised:
+            scale = self._scale(dist)
+            local = local * maskf.unsqueeze(-1) / scale.unsqueeze(-1).unsqueeze(-1)
+            speed_feat = SPEED_FLOOR / scale
+        else:
+            scale = None
+            local = local * maskf.unsqueeze(-1) / 2.0
+            speed_feat = dist / 4.0
+        feats = [local.flatten(-2), maskf, speed_feat.unsqueeze(-1), mask.any(-1, keepdim=True).to(local.dtype)]
+        if self.social:
+            feats.append(self._social(current, endpoint, mask, unit, scale))
+        return torch.cat(feats, -1), unit, dist
+
+    @staticmethod
+    def _scale(dist: torch.Tensor) -> torch.Tensor:
+        return torch.sqrt(dist * dist + SPEED_FLOOR * SPEED_FLOOR)
+
+    def _social(self, current: torch.Tensor, endpoint: torch.Tensor, mask: torch.Tensor,
+                unit: torch.Tensor, scale: Optional[torch.Tensor] = None) -> torch.Tensor:
+        disp = endpoint - current  # shape: (..., n, 2) constant-velocity displacement over the horizon
+        rel_p = current.unsqueeze(-3) - current.unsqueeze(-2)  # shape: (..., n, n, 2) [i, j] = j - i
+        rel_d = disp.unsqueeze(-3) - disp.unsqueeze(-2)
+        if scale is None:
+            rel_v = rel_d / self.horizon_s  # m/s
+        else:  # row i: in units of agent i's own (floored) distance
+            rel_v = rel_d / scale.unsqueeze(-1).unsqueeze(-1)
+        u = unit.unsqueeze(-2)
+        p = _rotate_in(rel_p, u)
+        v = _rotate_in(rel_v, u)
+        dist = torch.sqrt((p * p).sum(-1) + 1e-12)
+        n = mask.shape[-2]
+        valid = mask.any(-1)
+        pair = valid.unsqueeze(-1) & valid.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=mask.device)
+        pair = pair & (dist < self.social_range)
+        f = torch.cat((p / 4.0, v, (dist / 4.0).unsqueeze(-1), torch.exp(-dist).unsqueeze(-1)), -1)
+        h = self.social_net(f.to(self.head.weight.dtype))  # shape: (..., n, n, H)
+        h = h * pair.unsqueeze(-1).to(h.dtype)
+        return h.amax(-2).to(current.dtype)  # SiLU >= -0.28, masked entries 0: max-pool
+
+    def forward(self, history: torch.Tensor, mask: torch.Tensor, current: torch.Tensor,
+                endpoint: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Goals ``(..., n, I, 2)`` (world frame) and log-priors ``(..., n, I)``."""
+        feats, unit, dist = self.features(history, mask, current, endpoint)
+        wdt = self.head.weight.dtype
+        out = self.head(self.trunk(feats.to(wdt))).to(current.dtype)
+        out = out.reshape(out.shape[:-1] + (self.num_intents, 5))
+        fan = self._fan.to(device=current.device, dtype=current.dtype)
+        if self.speed_normalised:
+            offset = self._scale(dist).unsqueeze(-1).unsqueeze(-1) * out[..., 2:4]
+        else:
+            offset = out[..., 2:4]
+        local = dist.unsqueeze(-1).unsqueeze(-1) * (fan + out[..., 0:2]) + offset
+        goals = current.unsqueeze(-2) + _rotate_out(local, unit.unsqueeze(-2))
+        log_prior = torch.log_softmax(out[..., 4], -1)
+        return goals, log_prior
+
+
+# --------------------------------------------------------------------- likelihood
+
+
+def _gaussian_parts(mean: torch.Tensor, cov: torch.Tensor, y: torch.Tensor, mask: Optional[torch.Tensor]
+                    ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Mahalanobis term (both coordinates), half log-determinant and number of
+    observed steps of ``N(y; mean, I_2 (x) cov)`` restricted to the observed steps."""
+    dtype = mean.dtype
+    if mask is None:
+        maskf = torch.ones(mean.shape[:-1], dtype=dtype, device=mean.device)
+    else:
+        maskf = mask.to(dtype)
+    mean, y = torch.broadcast_tensors(mean, y)
+    maskf = maskf.expand(mean.shape[:-1])
+    both = maskf.unsqueeze(-1) * maskf.unsqueeze(-2)
+    mat = cov * both + torch.diag_embed(1.0 - maskf)
+    # relative jitter, raised (only where the factorisation fails) by 100x up to
+    # three times: float32 posteriors can be indefinite by rounding
+    jit = (1e-10 if dtype == torch.float64 else 1e-6)
+    scale = torch.diagonal(cov, dim1=-2, dim2=-1).mean(-1).clamp_min(1e-3)
+    jitter = jit * scale
+    jdiag = torch.diag_embed(maskf)  # jitter on observed steps only: missing ones stay exactly 1
+    for _ in range(4):
+        chol, info = torch.linalg.cholesky_ex(mat + jitter[..., None, None] * jdiag)
+        bad = info != 0
+        if not bool(bad.any()):
+            break
+        jitter = torch.where(bad, jitter * 100.0, jitter)
+    else:
+        raise ValueError("gaussian_log_density: covariance not positive definite even with jitter")
+    r = (y - mean) * maskf.unsqueeze(-1)
+    z = torch.linalg.solve_triangular(chol, r, upper=False)
+    maha = (z * z).sum((-1, -2))
+    half_logdet = torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)  # half log|C|
+    return maha, half_logdet, maskf.sum(-1)
+
+
+def gaussian_log_density(mean: torch.Tensor, cov: torch.Tensor, y: torch.Tensor,
+                         mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """``log N(y; mean, I_2 (x) cov)`` over the observed steps.
+
+    Args:
+        mean: ``(..., T, 2)``; cov: ``(..., T, T)`` (shared by x and y);
+        y: ``(..., T, 2)`` (broadcasts against ``mean``);
+        mask: ``(..., T)`` bool, True where ``y`` is observed (default all).
+            Unobserved steps are marginalised out exactly.
+
+    Returns:
+        ``(...)`` nats (0 where nothing is observed).
+    """
+    maha, half_logdet, n_obs = _gaussian_parts(mean, cov, y, mask)
+    return -0.5 * maha - 2.0 * half_logdet - n_obs * math.log(2.0 * math.pi)
+
+
+def bases_log_density(bases: Bases, flex: Optional[torch.Tensor], y: torch.Tensor,
+                      mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """``log N(y; basis)`` ``(..., K)`` of every basis of ``bases`` (``(..., K, T, 2)``).
+
+    ``y`` ``(..., T, 2)`` and ``mask`` ``(..., T)`` are per agent. With the
+    flexibility scales ``flex (S,)`` of the bases (``K = I * S``,
+    intention-major), one factorisation per intention serves all its scales:
+    basis ``(i, s)`` has covariance ``(flex_s / flex_0)`` times that of ``(i, 0)``.
+    """
+    y = y.unsqueeze(-3)
+    m = None if mask is None else mask.unsqueeze(-2)
+    if flex is None or flex.shape[0] == 1:
+        return gaussian_log_density(bases.mean, bases.cov, y, m)
+    s = flex.shape[0]
+    k, t = bases.mean.shape[-3], bases.mean.shape[-2]
+    batch = bases.mean.shape[:-3]
+    mean0 = bases.mean.reshape(batch + (k // s, s, t, 2))[..., 0, :, :]
+    cov0 = bases.cov.reshape(batch + (k // s, s, t, t))[..., 0, :, :]
+    maha, half_logdet, n_obs = _gaussian_parts(mean0, cov0, y, m)  # shape: (..., I)
+    ratio = (flex / flex[0]).to(maha.dtype)  # shape: (S,)
+    out = (-0.5 * maha.unsqueeze(-1) / ratio - 2.0 * half_logdet.unsqueeze(-1)
+           - n_obs.unsqueeze(-1) * (torch.log(ratio) + math.log(2.0 * math.pi)))
+    return out.reshape(batch + (k,))
+
+
+class JointTerms(NamedTuple):
+    """The star joint mixture of one robot and ``n`` crowd members (batch ``B``).
+
+    robot: ``Bases`` ``(B, L, ...)``; peds: ``Bases`` ``(B, n, K, ...)``;
+    log_lambda: ``(B, L, n, K)`` (zeros when the interaction is off);
+    valid: ``(B, n)`` crowd members with bases; has_robot: ``(B,)`` False
+    where the window has no robot (its terms are then neutral); robot_flex,
+    ped_flex: the flexibility scales of the bases (optional, for speed).
+    """
+
+    robot: Bases
+    peds: Bases
+    log_lambda: torch.Tensor
+    valid: torch.Tensor
+    has_robot: torch.Tensor
+    robot_flex: Optional[torch.Tensor] = None
+    ped_flex: Optional[torch.Tensor] = None
+
+
+def joint_terms(planner: nn.Module, robot_history: torch.Tensor, robot_goal: torch.Tensor,
+                crowd_history: torch.Tensor, crowd_mask: torch.Tensor, crowd_valid: Optional[torch.Tensor] = None,
+                has_robot: Optional[torch.Tensor] = None, interaction: bool = True,
+                pruned: bool = True) -> JointTerms:
+    """Bases and log-overlaps of a ``SIGPPlanner`` for a batch of scenes.
+
+    Args:
+        planner: a ``SIGPPlanner`` (its ``robot_bases``, ``pedestrian_bases``,
+            ``log_lambda``).
+        robot_history: ``(B, m_r, 2)`` (all observed); robot_goal ``(B, 2)``.
+        crowd_history: ``(B, n, m, 2)``; crowd_mask ``(B, n, m)``.
+        crowd_valid: ``(B, n)`` crowd members to use (default: any observation).
+        has_robot: ``(B,)`` False for scenes without a robot (default all True).
+        interaction: False sets ``log Lambda = 0`` (independent agents).
+        pruned: compute ``log Lambda`` with ``log_lambda_pruned`` (same values
+            as ``planner.log_lambda`` on the valid crowd members, faster).
+    """
+    valid = crowd_mask.any(-1)
+    if crowd_valid is not None:
+        valid = valid & crowd_valid
+    crowd_mask = crowd_mask & valid.unsqueeze(-1)
+    crowd_history = crowd_history * crowd_mask.unsqueeze(-1).to(crowd_history.dtype)
+    robot = planner.robot_bases(robot_history, robot_goal)
+    peds = planner.pedestrian_bases(crowd_history, crowd_mask)
+    bsz = robot_history.shape[0]
+    if has_robot is None:
+        has_robot = torch.ones(bsz, dtype=torch.bool, device=robot_history.device)
+    if interaction and crowd_history.shape[-3] > 0:
+        if pruned:
+            log_lam = log_lambda_pruned(planner, robot, peds, valid & has_robot.unsqueeze(-1))
+        else:
+            log_lam = planner.log_lambda(robot, peds)
+        log_lam = log_lam * has_robot.view(bsz, 1, 1, 1).to(log_lam.dtype)
+    else:
+        shape = (bsz, robot.log_w.shape[-1]) + peds.log_w.shape[-2:]
+        log_lam = torch.zeros(shape, dtype=peds.log_w.dtype, device=peds.log_w.device)
+    return JointTerms(robot, peds, log_lam, valid, has_robot, planner.robot_flex(), planner.ped_flex())
+
+
+def joint_log_likelihood(terms: JointTerms, robot_future: torch.Tensor, crowd_future: torch.Tensor,
+                         crowd_future_mask: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+    """Exact ``log p(y_R, y_1..y_n)`` of the true futures under the star mixture.
+
+    Args:
+        robot_future: ``(B, T, 2)``; crowd_future ``(B, n, T, 2)`` with mask
+            ``(B, n, T)`` (unobserved steps are marginalised out).
+
+    Returns:
+        log-likelihood ``(B,)`` nats and the number of agent-steps it covers
+        ``(B,)`` (the robot's ``T`` where present, plus the valid crowd
+        members' observed future steps).
+    """
+    robot, peds, log_lam, valid, has_robot = terms[:5]
+    log_n_r = bases_log_density(robot, terms.robot_flex, robot_future)  # shape: (B, L)
+    log_n_r = log_n_r * has_robot.unsqueeze(-1).to(log_n_r.dtype)
+    fmask = crowd_future_mask & valid.unsqueeze(-1)
+    log_n_p = bases_log_density(peds, terms.ped_flex, crowd_future, fmask)  # shape: (B, n, K)
+    terms_num = peds.log_w.unsqueeze(-3) + log_lam + log_n_p.unsqueeze(-3)  # shape: (B, L, n, K)
+    per_ped = torch.logsumexp(terms_num, -1)  # shape: (B, L, n)
+    per_ped = torch.where(valid.unsqueeze(-2), per_ped, torch.zeros_like(per_ped))
+    log_num = torch.logsumexp(robot.log_w + log_n_r + per_ped.sum(-1), -1)  # shape: (B,)
+    log_z, _ = logsumexp_star(robot.log_w, peds.log_w, log_lam, valid)
+    count = fmask.sum((-1, -2)).to(log_num.dtype) + has_robot.to(log_num.dtype) * robot_future.shape[-2]
+    return log_num - log_z, count
+
+
+def crowd_posterior(terms: JointTerms) -> torch.Tensor:
+    """``log p(k_i = k | observations)`` ``(B, n, K)`` of each crowd member's basis.
+
+    Marginal of the star mixture over the robot's basis and the other crowd
+    members: ``sum_l p(l) w_ik Lambda_lik / sum_k' w_ik' Lambda_lik'``, with
+    ``p(l)`` the robot posterior. Without interaction it is ``w_ik``.
+    """
+    robot, peds, log_lam, valid = terms[:4]
+    _, log_post_r = logsumexp_star(robot.log_w, peds.log_w, log_lam, valid)  # shape: (B, L)
+    t = peds.log_w.unsqueeze(-3) + log_lam  # shape: (B, L, n, K)
+    cond = t - torch.logsumexp(t, -1, keepdim=True)
+    return torch.logsumexp(cond + log_post_r.unsqueeze(-1).unsqueeze(-1), -3)
+
+
+def crowd_marginal_log_density(terms: JointTerms, crowd_future: torch.Tensor,
+                               crowd_future_mask: torch.Tensor) -> torch.Tensor:
+    """``log p(y_i | observations)`` ``(B, n)`` of each crowd member's own future
+    (the joint marginalised over everybody else's future)."""
+    peds = terms.peds
+    fmask = crowd_future_mask & terms.valid.unsqueeze(-1)
+    log_n_p = bases_log_density(peds, terms.ped_flex, crowd_future, fmask)
+    return torch.logsumexp(crowd_posterior(terms) + log_n_p, -1)
+
+
+# ------------------------------------------------------------------ batch helpers
+
+
+def split_ego(positions: torch.Tensor, mask: torch.Tensor, agent_mask: torch.Tensor,
+              ego_index: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Separate each window's ego from its crowd.
+
+    Args:
+        positions ``(B, A, T, 2)``, mask ``(B, A, T)``, agent_mask ``(B, A)``,
+        ego_index ``(B,)`` int64 in ``[0, A)``.
+
+    Returns:
+        ego positions ``(B, T, 2)``, crowd positions ``(B, A-1, T, 2)``, crowd
+        mask ``(B, A-1, T)``, crowd index ``(B, A-1)`` (their index in ``A``).
+    """
+    bsz, a = agent_mask.shape
+    ar = torch.arange(bsz, device=positions.device)
+    ego = positions[ar, ego_index]
+    idx = torch.arange(a - 1, device=positions.device).expand(bsz, a - 1)
+    idx = idx + (idx >= ego_index.unsqueeze(-1)).to(idx.dtype)
+    crowd = torch.gather(positions, 1, idx.view(bsz, a - 1, 1, 1).expand(bsz, a - 1, positions.shape[2], 2))
+    cmask = torch.gather(mask, 1, idx.view(bsz, a - 1, 1).expand(bsz, a - 1, mask.shape[2]))
+    cmask = cmask & torch.gather(agent_mask, 1, idx).unsqueeze(-1)
+    return ego, crowd, cmask, idx
+
+
+class JointNLL(nn.Module):
+    """Negative log-likelihood of the true futures under the sIGP joint mixture.
+
+    In each window the agent ``ego_index`` (default: index 0, the focal agent
+    of a focal window) plays the robot: its bases come from
+    ``planner.robot_bases(its last observed positions, its position at the
+    last step of the window)``; it must be observed at every step. Every other
+    agent with at least one observed history step is a crowd member, with
+    bases from its history only.
+
+    ``forward`` returns a dict: ``nll`` (scalar, nats per agent per observed
+    future step over the batch), ``loglik`` ``(B,)``, ``count`` ``(B,)``.
+    """
+
+    def __init__(self, planner: nn.Module, interaction: bool = True) -> None:
+        super().__init__()
+        self.planner = planner
+        self.interaction = bool(interaction)
+
+    def terms(self, positions: torch.Tensor, mask: torch.Tensor, agent_mask: torch.Tensor, obs_len: int,
+              ego_index: Optional[torch.Tensor] = None, has_ego: Optional[torch.Tensor] = None,
+              interaction: Optional[bool] = None
+              ) -> Tuple[JointTerms, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The joint terms of a batch plus the futures: ``(terms, ego_future, crowd_future,
+        crowd_future_mask, crowd_index)``. ``interaction`` overrides the module's setting."""
+        inter = self.interaction if interaction is None else bool(interaction)
+        cfg = self.planner.config
+        dtype = cfg.torch_dtype
+        positions = positions.to(dtype)
+        bsz = positions.shape[0]
+        if ego_index is None:
+            ego_index = torch.zeros(bsz, dtype=torch.long, device=positions.device)
+        ego, crowd, cmask, idx = split_ego(positions, mask, agent_mask, ego_index)
+        m_r = min(cfg.robot_history, obs_len)
+        ego_hist = ego[:, obs_len - m_r:obs_len]
+        ego_goal = ego[:, -1]
+        terms = joint_terms(self.planner, ego_hist, ego_goal, crowd[:, :, :obs_len], cmask[:, :, :obs_len],
+                            has_robot=has_ego, interaction=inter)
+        return terms, ego[:, obs_len:], crowd[:, :, obs_len:], cmask[:, :, obs_len:], idx
+
+    def forward(self, positions: torch.Tensor, mask: torch.Tensor, agent_mask: torch.Tensor, obs_len: int,
+                ego_index: Optional[torch.Tensor] = None, has_ego: Optional[torch.Tensor] = None,
+                interaction: Optional[bool] = None) -> Dict[str, torch.Tensor]:
+        terms, ego_fut, crowd_fut, crowd_fmask, _ = self.terms(positions, mask, agent_mask, obs_len,
+                                                               ego_index, has_ego, interaction)
+        loglik, count = joint_log_likelihood(terms, ego_fut, crowd_fut, crowd_fmask)
+        nll = -loglik.sum() / count.sum().clamp_min(1.0)
+        return {"nll": nll, "loglik": loglik, "count": count, "terms": terms,
+                "crowd_future": crowd_fut, "crowd_future_mask": crowd_fmask}
+
+
+# ------------------------------------------------------- faster robot-crowd overlap
+
+
+def log_lambda_pruned(planner: nn.Module, robot: Bases, peds: Bases,
+                      valid: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """``planner.log_lambda(robot, peds)`` ``(..., L, n, K)``, computed faster.
+
+    Same values (mode ``"pointwise"``; other modes fall back to the planner):
+    flexibility scales share their intention's mean, so the gaps are computed
+    once per pair of *intentions*, pairs that are beyond reach of contact even
+    with the largest flexibilities of both are skipped (they are exactly 0 in
+    the planner too), and only the remaining pairs are expanded over the
+    flexibility scales and evaluated by the planner's per-step method.
+    ``valid`` ``(..., n)``: crowd members to evaluate (the others get 0).
+    """
+    from . import overlap as ov
+
+    cfg = planner.config
+    if cfg.overlap != "pointwise":
+        return planner.log_lambda(robot, peds)
+    s_r = planner.raw_robot_flex.shape[0]
+    s_p = planner.raw_ped_flex.shape[0]
+    batch = robot.mean.shape[:-3]
+    l_all, t = robot.mean.shape[-3], robot.mean.shape[-2]
+    n, k_all = peds.mean.shape[-4], peds.mean.shape[-3]
+    li, ii = l_all // s_r, k_all // s_p
+    rho = cfg.contact_distance
+    method = cfg.pointwise_method
+    table = ov.noncollision_table(robot.mean.dtype, robot.mean.device) if method == "table" else None
+    reach = ov._reach_for(method)
+    rm = robot.mean.reshape(batch + (li, s_r, t, 2))[..., 0, :, :]  # shape: (..., Li, T, 2)
+    pm = peds.mean.reshape(batch + (n, ii, s_p, t, 2))[..., 0, :, :]  # shape: (..., n, I, T, 2)
+    rv = robot.var.reshape(batch + (li, s_r, t))  # shape: (..., Li, Sr, T)
+    pv = peds.var.reshape(batch + (n, ii, s_p, t))  # shape: (..., n, I, S, T)
+    with torch.no_grad():
+        diff = rm.unsqueeze(-3).unsqueeze(-3) - pm.unsqueeze(-5)  # shape: (..., Li, n, I, T, 2)
+        gap = torch.sqrt((diff * diff).sum(-1))
+        sd_max = torch.sqrt((rv.amax(-2).unsqueeze(-2).unsqueeze(-2) + pv.amax(-2).unsqueeze(-4))
+                            .clamp_min(ov.eps(rv.dtype)))
+        # (a - b) at the largest spread is the smallest over the flexibility scales when gap > rho
+        near = ((gap - rho) / sd_max < reach).any(-1)  # shape: (..., Li, n, I)
+        if valid is not None:
+            near = near & valid.unsqueeze(-2).unsqueeze(-1)
+    nb = int(torch.tensor(batch).prod()) if len(batch) else 1
+    near = near.reshape(nb, li, n, ii)
+    idx = torch.nonzero(near)  # shape: (P, 4)
+    rm_f = rm.reshape(nb, li, t, 2)
+    pm_f = pm.reshape(nb, n, ii, t, 2)
+    rv_f = rv.reshape(nb, li, s_r, t)
+    pv_f = pv.reshape(nb, n, ii, s_p, t)
+    b_i, l_i, n_i, i_i = idx.unbind(-1)
+    d = rm_f[b_i, l_i] - pm_f[b_i, n_i, i_i]  # shape: (P, T, 2)
+    g = torch.sqrt((d * d).sum(-1))  # shape: (P, T)
+    var = rv_f[b_i, l_i].unsqueeze(-2) + pv_f[b_i, n_i, i_i].unsqueeze(-3)  # shape: (P, Sr, S, T)
+    sd = torch.sqrt(var.clamp_min(ov.eps(var.dtype)))
+    inv = 1.0 / sd
+    a = g.unsqueeze(-2).unsqueeze(-2) * inv
+    bb = inv * rho
+    vals = ov._per_step(a.reshape(-1, t), bb.reshape(-1, t), method, table).sum(-1)  # shape: (P*Sr*S,)
+    out = torch.zeros((nb, li, n, ii, s_r, s_p), dtype=vals.dtype, device=vals.device)
+    out = out.index_put((b_i, l_i, n_i, i_i), vals.reshape(-1, s_r, s_p))
+    out = out.permute(0, 1, 4, 2, 3, 5).reshape(batch + (l_all, n, k_all))
+    return out

@@ -1,0 +1,91 @@
+"""Tests of the Lightning training (training/): configs, smoke run, DDP, export."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+pytest.importorskip("lightning")
+pytest.importorskip("jsonargparse")
+pytestmark = [pytest.mark.filterwarnings("ignore:LightningCLI.s args parameter"),
+              pytest.mark.filterwarnings("ignore:(?s).*skip_none")]
+
+from sigp_torch.checkpoint import load_planner  # noqa: E402
+from sigp_torch.learn import JointNLL, LearnedProposer  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs" / "train"
+TINY = CONFIGS / "tiny.yaml"
+
+
+def _overrides(tmp: Path, export: Path) -> list:
+    return [f"--trainer.default_root_dir={tmp}", f"--trainer.logger.init_args.save_dir={tmp}",
+            f"--model.export_path={export}", "--trainer.enable_progress_bar=false"]
+
+
+def _train_nll(planner, datamodule) -> float:
+    from training.datamodule import collate_batch
+
+    batch = collate_batch(datamodule.train_set.windows)
+    with torch.no_grad():
+        return float(JointNLL(planner)(batch["positions"], batch["mask"], batch["agent_mask"], 8)["nll"])
+
+
+def _cli(args):
+    from training.cli import SIGPCLI
+    from training.datamodule import ETHUCYDataModule
+    from training.module import SIGPTrainingModule
+
+    return SIGPCLI(SIGPTrainingModule, ETHUCYDataModule, run=False, seed_everything_default=0, args=args)
+
+
+@pytest.mark.parametrize("name", ["tiny", "all", "eth", "hotel", "univ", "zara1", "zara2"])
+def test_configs_parse(name):
+    cli = _cli(["--config", str(CONFIGS / f"{name}.yaml")])
+    assert isinstance(cli.model.planner.proposer, LearnedProposer)
+    assert cli.model.planner.proposer.num_intents == 20
+    split = {"tiny": "zara1", "all": "all"}.get(name, name)
+    assert cli.datamodule.hparams.split == split
+    if name != "tiny":
+        assert cli.model.hparams.export_path == f"checkpoints/{'default' if name == 'all' else name}.pt"
+
+
+def test_training_smoke_run_lowers_the_loss(tmp_path):
+    from training.cli import main
+
+    export = tmp_path / "tiny.pt"
+    cli = main(args=["fit", "--config", str(TINY), *_overrides(tmp_path, export)])
+    assert export.is_file()
+    data = torch.load(export, map_location="cpu", weights_only=True)
+    assert data["meta"]["split"] == "zara1" and data["meta"]["train_seconds"] > 0
+    assert "val_nll" in data["meta"]
+    # CSV log and best checkpoint
+    csvs = list(tmp_path.rglob("metrics.csv"))
+    assert csvs and "val/nll" in csvs[0].read_text().splitlines()[0]
+    assert list(tmp_path.rglob("best-*.ckpt"))
+    trained = load_planner(export)
+    # the same architecture, untrained, with the same seed as the run
+    fresh = _cli(["--config", str(TINY), *_overrides(tmp_path / "x", tmp_path / "x.pt")])
+    dm = cli.datamodule
+    before = _train_nll(fresh.model.planner.eval(), dm)
+    after = _train_nll(trained, dm)
+    assert after < before - 0.02, (before, after)
+
+
+@pytest.mark.slow
+def test_ddp_smoke_run_two_cpu_processes(tmp_path):
+    export = tmp_path / "ddp.pt"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    cmd = [sys.executable, "-m", "training.cli", "fit", "--config", str(TINY), *_overrides(tmp_path, export),
+           "--trainer.strategy=ddp", "--trainer.devices=2", "--trainer.accelerator=cpu", "--trainer.max_epochs=2"]
+    proc = subprocess.run(cmd, cwd=str(ROOT), env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert export.is_file()
+    data = torch.load(export, map_location="cpu", weights_only=True)
+    assert data["meta"]["world_size"] == 2
+    load_planner(export)
