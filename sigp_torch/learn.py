@@ -189,7 +189,7 @@ class LearnedProposer(nn.Module):
         if self.speed_normalised:
             scale = self._scale(dist)
             local = local * maskf.unsqueeze(-1) / scale.unsqueeze(-1).unsqueeze(-1)
-            speed_feat = SPEED_FLOOR / scale
+            speed_feat = 0.5 / scale  # SPEED_FLOOR
         else:
             scale = None
             local = local * maskf.unsqueeze(-1) / 2.0
@@ -201,7 +201,8 @@ class LearnedProposer(nn.Module):
 
     @staticmethod
     def _scale(dist: torch.Tensor) -> torch.Tensor:
-        return torch.sqrt(dist * dist + SPEED_FLOOR * SPEED_FLOOR)
+        floor = 0.5  # = SPEED_FLOOR (TorchScript cannot read float globals)
+        return torch.sqrt(dist * dist + floor * floor)
 
     def _social(self, current: torch.Tensor, endpoint: torch.Tensor, mask: torch.Tensor,
                 unit: torch.Tensor, scale: Optional[torch.Tensor] = None) -> torch.Tensor:
@@ -223,6 +224,8 @@ class LearnedProposer(nn.Module):
         f = torch.cat((p / 4.0, v, (dist / 4.0).unsqueeze(-1), torch.exp(-dist).unsqueeze(-1)), -1)
         h = self.social_net(f.to(self.head.weight.dtype))  # shape: (..., n, n, H)
         h = h * pair.unsqueeze(-1).to(h.dtype)
+        if n == 0:  # no neighbours at all: amax over an empty dim is undefined
+            return torch.zeros(list(h.shape[:-2]) + [h.shape[-1]], dtype=current.dtype, device=current.device)
         return h.amax(-2).to(current.dtype)  # SiLU >= -0.28, masked entries 0: max-pool
 
     def forward(self, history: torch.Tensor, mask: torch.Tensor, current: torch.Tensor,
