@@ -224,8 +224,9 @@ class LearnedProposer(nn.Module):
         f = torch.cat((p / 4.0, v, (dist / 4.0).unsqueeze(-1), torch.exp(-dist).unsqueeze(-1)), -1)
         h = self.social_net(f.to(self.head.weight.dtype))  # shape: (..., n, n, H)
         h = h * pair.unsqueeze(-1).to(h.dtype)
-        if n == 0:  # no neighbours at all: amax over an empty dim is undefined
-            return torch.zeros(list(h.shape[:-2]) + [h.shape[-1]], dtype=current.dtype, device=current.device)
+        # One zero row more: the pool is defined for n = 0, and unchanged otherwise
+        # (the masked self-pair already contributes a 0 to every row's max).
+        h = torch.cat((h, torch.zeros(list(h.shape[:-2]) + [1, h.shape[-1]], dtype=h.dtype, device=h.device)), -2)
         return h.amax(-2).to(current.dtype)  # SiLU >= -0.28, masked entries 0: max-pool
 
     def forward(self, history: torch.Tensor, mask: torch.Tensor, current: torch.Tensor,
