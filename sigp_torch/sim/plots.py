@@ -24,6 +24,16 @@ def _plt():
     return plt
 
 
+def _save(fig, path) -> Path:
+    """Lay out, write (creating the folder) and close ``fig``; returns the path."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
 def _draw_episode(ax, r: EpisodeResult, plan_every_s: float = 2.0) -> None:
     from matplotlib.patches import Circle
 
@@ -81,12 +91,7 @@ def plot_trajectories(
                 _draw_episode(ax, results[p][c])
             else:
                 ax.axis("off")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 _BARS = [
@@ -134,12 +139,7 @@ def plot_metrics(summary: dict[str, dict[str, Any]], path: Path | str) -> Path:
         ax.grid(True, axis="y", lw=0.3, alpha=0.5)
     for ax in axes.ravel()[len(_BARS):]:
         ax.axis("off")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_run(
