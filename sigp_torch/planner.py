@@ -1,4 +1,5 @@
 """``SIGPPlanner``: observations -> bases -> log-overlap -> selection -> action."""
+import copy
 import dataclasses
 import time
 from dataclasses import dataclass
@@ -253,8 +254,11 @@ class SIGPPlanner(nn.Module):
         return load_planner(path, **config_changes)
 
     def replace(self, **changes) -> "SIGPPlanner":
-        """A planner with ``dataclasses.replace(config, **changes)`` and these learned parameters."""
-        new = SIGPPlanner(dataclasses.replace(self.config, **changes))
+        """A planner with ``dataclasses.replace(config, **changes)`` and these learned
+        parameters, the proposer included (unless ``ped_intents`` changes, which
+        asks for the heuristic proposer with those intents)."""
+        proposer = None if "ped_intents" in changes else copy.deepcopy(self.proposer)
+        new = SIGPPlanner(dataclasses.replace(self.config, **changes), proposer=proposer)
         own = self.state_dict()
         theirs = new.state_dict()
         new.load_state_dict({k: v for k, v in own.items() if k in theirs and theirs[k].shape == v.shape},

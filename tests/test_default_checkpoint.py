@@ -33,3 +33,14 @@ def test_default_checkpoint_scripts_to_the_same_plan():
         assert torch.equal(k_idx, eager.ped_bases)
         assert torch.allclose(vel, eager.velocity, rtol=1e-5, atol=1e-6)
         assert torch.allclose(score, eager.score, rtol=1e-5, atol=1e-6)
+
+
+def test_replace_keeps_the_learned_proposer():
+    planner = SIGPPlanner.from_checkpoint(None)
+    other = planner.replace(max_speed=1.0, robot_radius=0.3)
+    assert type(other.proposer) is type(planner.proposer)
+    for (k, a), (_, b) in zip(planner.proposer.state_dict().items(), other.proposer.state_dict().items()):
+        assert torch.equal(a, b), k
+    rh, goal, peds, mask = demo_scene()
+    assert torch.equal(planner.replace(selection="star").plan(rh, goal, peds, mask).ped_bases,
+                       planner.plan(rh, goal, peds, mask).ped_bases)
