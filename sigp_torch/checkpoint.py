@@ -9,8 +9,13 @@ A checkpoint is a ``dict`` that ``torch.load(path, weights_only=True)`` reads:
 * ``meta``: free-form plain data (fold, training time, validation NLL, ...).
 
 ``load_planner(path)`` rebuilds the ``SIGPPlanner``; ``load_planner(None)``
-loads the shipped default (``default_checkpoint_path()``).
+loads the shipped default (``default_checkpoint_path()``). ``load_crowd_model``
+takes only the learned *crowd* model (pedestrian kernel, flexibility scales,
+intention proposer) and puts it on a planner whose robot side is the caller's
+(the checkpoints are fitted with pedestrians in the robot's role, whose robot
+side does not describe a robot).
 """
+import dataclasses
 import os
 from pathlib import Path
 from typing import Any, Dict, Optional, Union
@@ -27,6 +32,13 @@ VERSION = 1
 DEFAULT_NAME = "default.pt"
 
 PathLike = Union[str, "os.PathLike[str]"]
+
+#: SIGPConfig fields that belong to the crowd model (taken from the checkpoint
+#: by ``load_crowd_model``); every other field describes the robot and the
+#: planner's own settings.
+CROWD_FIELDS = ("dt", "horizon", "history", "ped_intents", "ped_flex_scales", "ped_goal_noise")
+#: Parameters and buffers of the crowd model (state-dict key prefixes).
+CROWD_PREFIXES = ("ped_kernel.", "raw_ped_flex", "ped_flex_logits", "proposer.")
 
 
 def default_checkpoint_path() -> Path:
@@ -134,3 +146,43 @@ def load_planner(path: Optional[PathLike] = None, **config_changes: Any) -> SIGP
     config before the weights are loaded, e.g. ``load_planner(p, max_speed=1.0)``.
     """
     return planner_from_dict(read_checkpoint(path), **config_changes)
+
+
+def load_crowd_model(path: Optional[PathLike] = None, config: Optional[SIGPConfig] = None,
+                     **config_changes: Any) -> SIGPPlanner:
+    """A planner with a checkpoint's learned crowd model and a robot side of your own.
+
+    The crowd model is the checkpoint's pedestrian kernel, flexibility scales
+    and their log-prior, intention proposer and the ``CROWD_FIELDS`` of its
+    config. Everything else (robot kernel, robot bases, radii, margin, speed
+    limit, interaction weight, selection, dtype) comes from ``config``
+    (default ``SIGPConfig()``), then ``config_changes``, which may also
+    override crowd fields that do not change a parameter's shape
+    (e.g. ``ped_goal_noise``). Overriding ``ped_flex_scales`` keeps those
+    scales (with a uniform prior over them) instead of the learned ones.
+
+    ``path=None``: the shipped default checkpoint.
+    """
+    data = read_checkpoint(path)
+    stored = SIGPConfig.from_dict(data["config"])
+    base = config if config is not None else SIGPConfig()
+    cfg = dataclasses.replace(base, **{f: getattr(stored, f) for f in CROWD_FIELDS})
+    cfg = dataclasses.replace(cfg, **config_changes)
+    planner = SIGPPlanner(cfg, proposer=build_proposer(data["proposer"], cfg))
+    own = planner.state_dict()
+    prefixes = CROWD_PREFIXES
+    if "ped_flex_scales" in config_changes:
+        prefixes = tuple(p for p in prefixes if p not in ("raw_ped_flex", "ped_flex_logits"))
+    state = {k: v for k, v in data["state_dict"].items() if k.startswith(prefixes)}
+    bad = sorted(k for k, v in state.items() if k not in own or own[k].shape != v.shape)
+    if bad:
+        raise ValueError(f"load_crowd_model: the crowd model of {path or 'the default checkpoint'} does not fit "
+                         f"this config ({', '.join(bad)}); do not change the crowd fields' shapes")
+    missing = sorted(k for k in own if k.startswith(prefixes) and k not in state
+                     and k in dict(planner.named_parameters()))
+    if missing:
+        raise ValueError(f"load_crowd_model: checkpoint lacks crowd parameters {missing}")
+    planner.load_state_dict(state, strict=False)
+    planner.to(cfg.torch_dtype)
+    planner.eval()
+    return planner

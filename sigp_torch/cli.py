@@ -15,11 +15,10 @@ def _planner(args):
     from .planner import SIGPPlanner
 
     if getattr(args, "checkpoint", None):
-        try:
-            from .checkpoint import load_planner
-        except ImportError as err:  # pragma: no cover - until checkpoints land
-            raise SystemExit(f"--checkpoint: checkpoints are not available in this build ({err})")
-        planner = load_planner(args.checkpoint)
+        from .checkpoint import load_crowd_model
+
+        # the checkpoint's learned crowd model on the default robot side
+        planner = load_crowd_model(None if args.checkpoint == "default" else args.checkpoint)
     else:
         planner = SIGPPlanner(SIGPConfig())
     changes = {k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)}
@@ -70,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overlap", choices=OVERLAP_MODES)
     p.add_argument("--selection", choices=SELECTION_MODES)
     p.add_argument("--pointwise-method", dest="pointwise_method", choices=POINTWISE_METHODS)
-    p.add_argument("--checkpoint", help="planner checkpoint (.pt); default: untrained heuristic priors")
+    p.add_argument("--checkpoint", help="learned crowd model from a checkpoint (.pt, or 'default' for the "
+                   "shipped one) on the default robot side; default: heuristic priors")
     p.set_defaults(func=cmd_plan)
 
     b = sub.add_parser("benchmark", help="time plan() per selection mode on one thread")

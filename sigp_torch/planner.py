@@ -245,12 +245,19 @@ class SIGPPlanner(nn.Module):
         return torch.stack(ls), torch.stack(ks), torch.stack(ss), methods
 
     @classmethod
-    def from_checkpoint(cls, path=None, **config_changes) -> "SIGPPlanner":
+    def from_checkpoint(cls, path=None, crowd_only: bool = False, **config_changes) -> "SIGPPlanner":
         """A planner from a checkpoint file (tensors + config, ``weights_only``
         loadable); ``None``: the shipped default (``checkpoints/default.pt``).
-        ``config_changes`` are applied with ``dataclasses.replace``."""
-        from .checkpoint import load_planner
+        ``config_changes`` are applied with ``dataclasses.replace``.
 
+        ``crowd_only=True``: only the learned crowd model (pedestrian kernel,
+        flexibility scales, proposer; ``checkpoint.load_crowd_model``) on a
+        robot side from ``SIGPConfig()`` plus ``config_changes``: what a robot
+        uses, since the checkpoints are fitted with a pedestrian as the robot."""
+        from .checkpoint import load_crowd_model, load_planner
+
+        if crowd_only:
+            return load_crowd_model(path, **config_changes)
         return load_planner(path, **config_changes)
 
     def replace(self, **changes) -> "SIGPPlanner":

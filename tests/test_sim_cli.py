@@ -4,6 +4,7 @@ import argparse
 import json
 
 import pytest
+import torch
 
 from sigp_torch.sim import cli
 
@@ -55,14 +56,44 @@ def test_simulate_json_and_plots(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 1000
 
 
-def test_checkpoint_without_from_checkpoint_is_a_clear_error(monkeypatch, capsys):
-    sigp_torch = pytest.importorskip("sigp_torch")
-    if not hasattr(sigp_torch, "SIGPPlanner"):
-        pytest.skip("no planner")
-    monkeypatch.delattr(sigp_torch.SIGPPlanner, "from_checkpoint", raising=False)
-    rc = cli.main(["simulate", "--planner", "sigp", "--episodes", "1", "--checkpoint", "x.pt", "--no-progress"])
+def test_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
+    pytest.importorskip("sigp_torch")
+    missing = tmp_path / "nope.pt"
+    rc = cli.main(["simulate", "--planner", "sigp", "--episodes", "1", "--checkpoint", str(missing),
+                   "--no-progress"])
     assert rc == 2
-    assert "from_checkpoint" in capsys.readouterr().err
+    assert "nope.pt" in capsys.readouterr().err
+
+
+def test_checkpoint_gives_the_learned_crowd_model_on_the_navigation_robot_side():
+    from sigp_torch import SIGPConfig
+    from sigp_torch.checkpoint import read_checkpoint
+    from sigp_torch.sim.controllers import EpisodeInfo, SIGPController
+
+    ctrl = SIGPController("sigp", checkpoint="default", overrides={"safety_margin": 0.2})
+    import numpy as np
+
+    info = EpisodeInfo(scenario="t", seed=0, sim_dt=0.25, time_limit=10.0, robot_start=np.zeros(2),
+                       robot_goal=np.array([0.0, 4.0]), robot_radius=0.3, max_speed=1.0, pref_speed=1.0,
+                       human_radius=0.3, goal_tolerance=0.2)
+    planner, cfg = ctrl._build(info)
+    stored = read_checkpoint(None)
+    nav = SIGPConfig()
+    assert cfg.robot_laterals == nav.robot_laterals and cfg.robot_speeds == nav.robot_speeds
+    assert cfg.safety_margin == 0.2 and cfg.max_speed == 1.0
+    assert list(cfg.ped_flex_scales) == pytest.approx(stored["config"]["ped_flex_scales"])
+    assert type(planner.proposer).__name__ == "LearnedProposer"
+    for k, v in stored["state_dict"].items():
+        if k.startswith(("ped_kernel.", "proposer.")):
+            assert torch.equal(planner.state_dict()[k].to(v.dtype), v), k
+    # the robot kernel is the navigation default, not the one fitted to pedestrians
+    fresh = SIGPController("sigp")._build(info)[0]
+    for k, v in fresh.state_dict().items():
+        if k.startswith("robot_kernel."):
+            assert torch.equal(planner.state_dict()[k], v), k
+    # the decoupled baseline ignores the checkpoint
+    pta, _ = SIGPController("predict-then-act", checkpoint="default")._build(info)
+    assert type(pta.proposer).__name__ == "HeuristicProposer"
 
 
 def test_demo_small(tmp_path, capsys):

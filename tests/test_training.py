@@ -89,3 +89,42 @@ def test_ddp_smoke_run_two_cpu_processes(tmp_path):
     data = torch.load(export, map_location="cpu", weights_only=True)
     assert data["meta"]["world_size"] == 2
     load_planner(export)
+
+
+def test_selection_aware_run_warms_up_the_anchor_then_fits_the_joint_loss(tmp_path):
+    """The shipped recipe's terms on the tiny config: the anchor warm-up lowers
+    the anchor regression error, the joint phase logs the selection terms, and
+    the best checkpoint is chosen on the validation objective (val/loss)."""
+    from training.cli import main
+    from training.datamodule import collate_batch
+    from sigp_torch.learn import anchor_regression
+
+    export = tmp_path / "sel.pt"
+    extra = ["--model.anchor_warmup_steps=8", "--model.anchor_weight=20", "--model.selection_weight=4",
+             "--model.selection_temperature=0.2", "--model.proposer_lr=0.01",
+             "--trainer.callbacks.init_args.monitor=val/loss"]
+    cli = main(args=["fit", "--config", str(TINY), *_overrides(tmp_path, export), *extra])
+    data = torch.load(export, map_location="cpu", weights_only=True)
+    assert data["meta"]["val_monitor"] == "val/loss"
+    header = list(tmp_path.rglob("metrics.csv"))[0].read_text().splitlines()[0].split(",")
+    for col in ("train/anchor_warmup_step", "train/anchor_step", "train/selection_step", "val/loss",
+                "val/selection"):
+        assert col in header, col
+    fresh = _cli(["--config", str(TINY), *_overrides(tmp_path / "x", tmp_path / "x.pt"), *extra])
+    batch = collate_batch(cli.datamodule.train_set.windows)
+
+    def anchor_error(planner):
+        with torch.no_grad():
+            return float(anchor_regression(planner, batch["positions"], batch["mask"], batch["agent_mask"], 8)[0])
+
+    assert anchor_error(load_planner(export)) < anchor_error(fresh.model.planner.eval()) - 0.01
+
+
+def test_anchor_warmup_needs_an_anchored_proposer():
+    from sigp_torch import SIGPPlanner
+    from training.module import SIGPTrainingModule
+
+    with pytest.raises(ValueError, match="anchor_warmup_steps"):
+        SIGPTrainingModule(SIGPPlanner(), anchor_warmup_steps=10)
+    with pytest.raises(ValueError, match="anchor_warmup_steps"):
+        SIGPTrainingModule(SIGPPlanner(), anchor_warmup_steps=-1)

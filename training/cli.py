@@ -1,6 +1,7 @@
 """LightningCLI entry point: ``python -m training.cli fit --config configs/train/<x>.yaml``.
 
-After ``fit`` the best checkpoint (lowest ``val/nll``) is loaded and written
+After ``fit`` the best checkpoint (lowest monitored value, ``val/loss`` in the
+shipped configs) is loaded and written
 to ``model.export_path`` as a plain-tensor planner file
 (``sigp_torch.checkpoint.save_planner``, loadable with ``weights_only=True``),
 with the fold, the validation scores and the training time in its ``meta``.
@@ -47,10 +48,13 @@ class SIGPCLI(LightningCLI):
             model.load_state_dict(ckpt["state_dict"])
             score = getattr(cb, "best_model_score", None)
             if score is not None:
-                meta["val_nll"] = float(score)
+                meta["val_monitor"] = str(getattr(cb, "monitor", ""))
+                meta["val_score"] = float(score)
             meta["best_epoch"] = int(ckpt.get("epoch", -1))
         metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
         meta["last_val"] = metrics
+        if "val/nll" in metrics:
+            meta["val_nll"] = metrics["val/nll"]
         out = save_planner(model.planner.cpu(), path, meta)
         print(f"exported {out} (best: {best or 'last'}, {seconds:.0f} s)", file=sys.stderr)
 

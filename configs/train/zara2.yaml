@@ -8,8 +8,8 @@ trainer:
   accelerator: cpu
   strategy: auto
   devices: 1
-  max_epochs: 8
-  max_time: "00:00:14:00"  # the whole fit, validation included
+  max_epochs: 40  # max_time ends the run
+  max_time: "00:00:11:00"  # the whole fit, validation included
   log_every_n_steps: 20
   num_sanity_val_steps: 0
   enable_progress_bar: true
@@ -22,7 +22,7 @@ trainer:
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        monitor: val/nll
+        monitor: val/loss
         mode: min
         save_top_k: 1
         filename: best-{epoch}
@@ -57,11 +57,20 @@ model:
   interaction_from_epoch: 0
   export_path: checkpoints/zara2.pt
   num_threads: 1
-  time_budget_s: 800  # learning-rate decay finishes within max_time
+  time_budget_s: 620  # learning-rate decay finishes within max_time
+  # selection-aware terms (learn.JointNLL): the anchor intention's goal is fitted
+  # by regression alone (first on its own, then beside the likelihood, which
+  # sets its prior only), and the most likely intention's error is penalised
+  # (posterior sharpened by 1/0.2)
+  anchor_warmup_steps: 1200
+  anchor_weight: 20.0
+  detach_anchor: true  # the likelihood sets the anchor's prior, not its goal
+  selection_weight: 4.0
+  selection_temperature: 0.2
 data:
   split: zara2
   max_neighbours: 8
   batch_size: 32
   val_batch_size: 64
-  train_windows_per_epoch: 4000
-  max_val_windows: 1024
+  train_windows_per_epoch: 8000
+  max_val_windows: 768

@@ -171,7 +171,9 @@ def _add_run_args(p: argparse.ArgumentParser, *, demo: bool) -> None:
                    help="episodes in parallel processes")
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
                    help="machine-readable results (stdout when no PATH is given)")
-    p.add_argument("--checkpoint", default=None, help="SIGPPlanner.from_checkpoint(PATH) for the sIGP planners")
+    p.add_argument("--checkpoint", default=None,
+                   help="learned crowd model for sigp/sigp-paper: a checkpoint path or 'default' (the shipped one); "
+                        "default: heuristic priors")
     p.add_argument("--sigp", action="append", metavar="KEY=VALUE",
                    help="SIGPConfig override (YAML value), repeatable, e.g. --sigp num_samples=500")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

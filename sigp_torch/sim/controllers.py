@@ -247,24 +247,18 @@ def _import_sigp():
     return SIGPPlanner, SIGPConfig
 
 
-def _config_of(planner: Any) -> Any:
-    for attr in ("config", "cfg"):
-        cfg = getattr(planner, attr, None)
-        if cfg is not None and dataclasses.is_dataclass(cfg):
-            return cfg
-    raise RuntimeError("the checkpoint's planner exposes no dataclass .config / .cfg")
-
-
 class SIGPController:
     """Wraps ``sigp_torch.SIGPPlanner``; ``variant`` is one of
     :data:`SIGP_VARIANTS` (``sigp``, ``sigp-paper``, ``predict-then-act``).
 
     The config is ``SIGPConfig(robot_radius=..., ped_radius=..., max_speed=...)``
     taken from the scenario, then ``overrides``, then the variant's changes
-    (``dataclasses.replace``). With ``checkpoint``, the planner comes from
-    ``SIGPPlanner.from_checkpoint(path)``; for another variant or other radii
-    a new planner is built from the checkpoint's config with those changes and
-    loaded with the checkpoint's weights (``strict=False``).
+    (``dataclasses.replace``). With ``checkpoint`` (a path, or ``"default"``
+    for the shipped one), ``sigp`` and ``sigp-paper`` take the checkpoint's
+    learned crowd model (``SIGPPlanner.from_checkpoint(path, crowd_only=True)``:
+    pedestrian kernel, flexibility scales, intention proposer) on that robot
+    side; ``overrides`` of crowd fields still apply. ``predict-then-act`` keeps
+    its single constant-velocity basis per person (the decoupled baseline).
     """
 
     def __init__(
@@ -279,22 +273,19 @@ class SIGPController:
         self.variant = variant
         self.name = name or variant
         self.overrides = dict(overrides or {})
-        self.checkpoint = checkpoint
         self.SIGPPlanner, self.SIGPConfig = _import_sigp()
         known = {f.name for f in dataclasses.fields(self.SIGPConfig)}
         unknown = sorted(set(self.overrides) - known)
         if unknown:
             raise ValueError(f"unknown SIGPConfig field(s) {unknown}; valid: {', '.join(sorted(known))}")
         self.SIGPConfig(**self.overrides)  # bad values fail here, before any episode
-        self._loaded = None
-        if checkpoint is not None:
-            fc = getattr(self.SIGPPlanner, "from_checkpoint", None)
-            if fc is None:
-                raise RuntimeError(
-                    "--checkpoint needs SIGPPlanner.from_checkpoint(path), which this "
-                    "version of sigp_torch does not provide"
-                )
-            self._loaded = fc(checkpoint)
+        if variant == "predict-then-act":
+            checkpoint = None
+        self.checkpoint = None if checkpoint is None else str(checkpoint)
+        if self.checkpoint is not None:
+            from sigp_torch.checkpoint import read_checkpoint
+
+            read_checkpoint(self._checkpoint_path())  # a bad file fails here, before any episode
         self._planners: dict[str, Any] = {}
         self.planner: Any = None
         self.config: Any = None
@@ -302,30 +293,25 @@ class SIGPController:
         self.history = 1
         self.last_plan: Optional[Plan] = None
 
+    def _checkpoint_path(self) -> Optional[str]:
+        return None if self.checkpoint == "default" else self.checkpoint
+
     def _build(self, info: EpisodeInfo):
         scen = {"robot_radius": info.robot_radius, "ped_radius": info.human_radius, "max_speed": info.max_speed}
         variant = SIGP_VARIANTS[self.variant]
-        if self._loaded is None:
-            cfg = dataclasses.replace(self.SIGPConfig(**{**scen, **self.overrides}), **variant)
-        else:
-            cfg = dataclasses.replace(_config_of(self._loaded), **{**scen, **self.overrides, **variant})
+        cfg = dataclasses.replace(self.SIGPConfig(**{**scen, **self.overrides}), **variant)
         key = repr(cfg)
         if key not in self._planners:
-            if self._loaded is None:
+            if self.checkpoint is None:
                 planner = self.SIGPPlanner(cfg)
-            elif cfg == _config_of(self._loaded):
-                planner = self._loaded
-            elif hasattr(self._loaded, "replace"):
-                planner = self._loaded.replace(**{
-                    f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)
-                    if getattr(cfg, f.name) != getattr(_config_of(self._loaded), f.name)
-                })
             else:
-                planner = self.SIGPPlanner(cfg)
-                planner.load_state_dict(self._loaded.state_dict(), strict=False)
+                from sigp_torch.checkpoint import CROWD_FIELDS, load_crowd_model
+
+                crowd = {k: v for k, v in self.overrides.items() if k in CROWD_FIELDS}
+                planner = load_crowd_model(self._checkpoint_path(), config=cfg, **crowd)
             planner.eval()
-            self._planners[key] = planner
-        return self._planners[key], cfg
+            self._planners[key] = (planner, planner.config)
+        return self._planners[key]
 
     def reset(self, info: EpisodeInfo) -> None:
         import torch
