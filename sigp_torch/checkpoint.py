@@ -109,8 +109,8 @@ def save_planner(planner: SIGPPlanner, path: PathLike, meta: Optional[Dict[str, 
 
 
 def read_checkpoint(path: Optional[PathLike] = None) -> Dict[str, Any]:
-    """The checkpoint ``dict`` (``weights_only=True``); ``None``: the shipped default."""
-    p = default_checkpoint_path() if path is None else Path(path)
+    """The checkpoint ``dict`` (``weights_only=True``); ``None`` or ``"default"``: the shipped default."""
+    p = default_checkpoint_path() if path is None or str(path) == "default" else Path(path)
     data = torch.load(p, map_location="cpu", weights_only=True)
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ValueError(f"{p}: not a sigp-torch planner checkpoint (format {FORMAT!r})")

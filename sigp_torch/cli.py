@@ -18,7 +18,7 @@ def _planner(args):
         from .checkpoint import load_crowd_model
 
         # the checkpoint's learned crowd model on the default robot side
-        planner = load_crowd_model(None if args.checkpoint == "default" else args.checkpoint)
+        planner = load_crowd_model(args.checkpoint)
     else:
         planner = SIGPPlanner(SIGPConfig())
     changes = {k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)}

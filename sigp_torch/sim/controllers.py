@@ -285,16 +285,13 @@ class SIGPController:
         if self.checkpoint is not None:
             from sigp_torch.checkpoint import read_checkpoint
 
-            read_checkpoint(self._checkpoint_path())  # a bad file fails here, before any episode
+            read_checkpoint(self.checkpoint)  # a bad file fails here, before any episode
         self._planners: dict[str, Any] = {}
         self.planner: Any = None
         self.config: Any = None
         self.dt: Optional[float] = None
         self.history = 1
         self.last_plan: Optional[Plan] = None
-
-    def _checkpoint_path(self) -> Optional[str]:
-        return None if self.checkpoint == "default" else self.checkpoint
 
     def _build(self, info: EpisodeInfo):
         scen = {"robot_radius": info.robot_radius, "ped_radius": info.human_radius, "max_speed": info.max_speed}
@@ -308,7 +305,7 @@ class SIGPController:
                 from sigp_torch.checkpoint import CROWD_FIELDS, load_crowd_model
 
                 crowd = {k: v for k, v in self.overrides.items() if k in CROWD_FIELDS}
-                planner = load_crowd_model(self._checkpoint_path(), config=cfg, **crowd)
+                planner = load_crowd_model(self.checkpoint, config=cfg, **crowd)
             planner.eval()
             self._planners[key] = (planner, planner.config)
         return self._planners[key]
