@@ -44,7 +44,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import torch
 
 from .config import SIGPConfig
-from .learn import JointTerms, crowd_posterior, fan_intents, joint_log_likelihood, joint_terms, split_ego
+from .learn import (JointTerms, crowd_posterior, fan_intents, intent_ranking, joint_log_likelihood, joint_terms,
+                    split_ego)
 from .planner import SIGPPlanner
 
 #: Model names, in table order.
@@ -56,26 +57,6 @@ METRICS = ("ade", "fde", "min_ade", "min_fde", "nll")
 
 
 # ------------------------------------------------------------------ metrics
-
-
-def intent_ranking(log_post: torch.Tensor, means: torch.Tensor, num_flex: int
-                   ) -> Tuple[torch.Tensor, torch.Tensor]:
-    """Per-intention posterior and means from per-basis ones.
-
-    Args:
-        log_post: ``(..., K)`` log-posterior of the bases (``K = I * S``).
-        means: ``(..., K, T, 2)``.
-        num_flex: ``S``.
-
-    Returns:
-        log-posterior ``(..., I)`` (summed over the flexibility scales) and
-        means ``(..., I, T, 2)``.
-    """
-    k = log_post.shape[-1]
-    i = k // num_flex
-    lp = torch.logsumexp(log_post.reshape(log_post.shape[:-1] + (i, num_flex)), -1)
-    mu = means.reshape(means.shape[:-3] + (i, num_flex) + means.shape[-2:])[..., 0, :, :]
-    return lp, mu
 
 
 def displacement_metrics(means: torch.Tensor, log_post: torch.Tensor, truth: torch.Tensor,

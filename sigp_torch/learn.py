@@ -445,18 +445,33 @@ def crowd_marginal_log_density(terms: JointTerms, crowd_future: torch.Tensor,
     return torch.logsumexp(crowd_posterior(terms) + log_n_p, -1)
 
 
+def intent_ranking(log_post: torch.Tensor, means: torch.Tensor, num_flex: int
+                   ) -> Tuple[torch.Tensor, torch.Tensor]:
+    """Per-intention posterior and means from per-basis ones.
+
+    Args:
+        log_post: ``(..., K)`` log-posterior of the bases (``K = I * S``).
+        means: ``(..., K, T, 2)``.
+        num_flex: ``S``.
+
+    Returns:
+        log-posterior ``(..., I)`` (summed over the flexibility scales) and
+        means ``(..., I, T, 2)``.
+    """
+    k = log_post.shape[-1]
+    i = k // num_flex
+    lp = torch.logsumexp(log_post.reshape(log_post.shape[:-1] + (i, num_flex)), -1)
+    mu = means.reshape(means.shape[:-3] + (i, num_flex) + means.shape[-2:])[..., 0, :, :]
+    return lp, mu
+
+
 def _intent_scores(terms: JointTerms, crowd_future: torch.Tensor, crowd_future_mask: torch.Tensor
                    ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Log-posterior ``(B, n, I)`` of each crowd member's intentions, their
     ``(ADE + FDE) / 2`` ``(B, n, I)`` against the truth and the members
     observed at every future step ``(B, n)``."""
-    peds = terms.peds
-    k, t = peds.mean.shape[-3], peds.mean.shape[-2]
     s = 1 if terms.ped_flex is None else int(terms.ped_flex.shape[0])
-    batch = peds.mean.shape[:-3]
-    log_post = crowd_posterior(terms)  # shape: (B, n, K)
-    lp = torch.logsumexp(log_post.reshape(batch + (k // s, s)), -1)  # shape: (B, n, I)
-    mu = peds.mean.reshape(batch + (k // s, s, t, 2))[..., 0, :, :]  # shape: (B, n, I, T, 2)
+    lp, mu = intent_ranking(crowd_posterior(terms), terms.peds.mean, s)  # shape: (B, n, I), (B, n, I, T, 2)
     d = mu - crowd_future.unsqueeze(-3)
     err = torch.sqrt((d * d).sum(-1) + 1e-12)  # shape: (B, n, I, T)
     score = 0.5 * (err.mean(-1) + err[..., -1])

@@ -136,7 +136,7 @@ class SIGPTrainingModule(pl.LightningModule):
         selection = self.val_selection.compute() / self.val_selection_count.compute().clamp_min(1.0)
         self.log("val/nll", nll, prog_bar=True, sync_dist=True)
         self.log("val/selection", selection, sync_dist=True)
-        # the training objective on the validation windows (checkpoint selection)
+        # checkpoint selection: likelihood plus selection term (the anchor term is not included)
         self.log("val/loss", nll + self.hparams.selection_weight * selection, sync_dist=True)
         agents = self.val_agents.compute().clamp_min(1.0)
         for name, metric in (("ade", self.val_ade), ("fde", self.val_fde), ("min_ade", self.val_min_ade),
