@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from .kernels import TimeKernel
-from .numerics import eps
+from .numerics import eps, safe_norm
 from .posterior import gp_condition_hyper
 
 
@@ -134,7 +134,7 @@ class HeuristicProposer(nn.Module):
 
 
 def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor, dt: float,
-                               horizon: int) -> Tuple[torch.Tensor, torch.Tensor]:
+                                     horizon: int, traceable: bool = False) -> Tuple[torch.Tensor, torch.Tensor]:
     """No-goal GP posterior mean now and at the horizon: ``(..., n, 2)`` each (world frame).
 
     ``hyper (4,)`` is ``TimeKernel.hyper()``."""
@@ -147,14 +147,14 @@ def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor,
     noise = hyper[3].to(dtype).expand(mask.shape)
     t_two = torch.stack((t_hist[-1], t_fut[-1]))
     free_mean, _, _ = gp_condition_hyper(hyper, t_hist.expand(mask.shape), history - ref.unsqueeze(-2), noise, mask,
-                                   torch.zeros_like(mask), t_two.expand(list(mask.shape[:-1]) + [2]))
+                                         torch.zeros_like(mask), t_two.expand(list(mask.shape[:-1]) + [2]), traceable)
     return free_mean[..., 0, :] + ref, free_mean[..., 1, :] + ref
 
 
 def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor,
                      dt: float, horizon: int, goals: torch.Tensor, goal_noise: float,
                      flex: torch.Tensor, log_flex_prior: torch.Tensor,
-                     log_intent_prior: Optional[torch.Tensor] = None) -> Bases:
+                     log_intent_prior: Optional[torch.Tensor] = None, traceable: bool = False) -> Bases:
     """Bases of pedestrians from their masked histories and goal proposals.
 
     Args:
@@ -192,7 +192,7 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     weighted = torch.cat((torch.zeros(bshape + [1], dtype=torch.bool, device=dev),
                           torch.ones(bshape + [m], dtype=torch.bool, device=dev)), -1)
     mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
-                                     t_fut.expand(bshape + [horizon]))
+                                           t_fut.expand(bshape + [horizon]), traceable)
     mean = mean + ref.unsqueeze(-2).unsqueeze(-2)
     if log_intent_prior is not None:
         loglik = loglik + log_intent_prior
@@ -202,7 +202,7 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
 def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
                       max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
                       via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
-                      progress_weight: float = 0.0) -> Bases:
+                      progress_weight: float = 0.0, traceable: bool = False) -> Bases:
     """Bases of the robot: its goal through lateral via-points at several speeds.
 
     Args:
@@ -226,7 +226,7 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
     t_fut = future_times(m, horizon, dt, dtype, dev)
     t_now = t_hist[-1]
     to_goal = goal - cur
-    dist = torch.sqrt((to_goal * to_goal).sum(-1))  # shape: (...)
+    dist = safe_norm(to_goal)  # shape: (...)
     unit = to_goal / dist.clamp_min(eps(dtype) ** 0.5).unsqueeze(-1)
     unit = torch.where((dist > 1e-6).unsqueeze(-1), unit, torch.zeros_like(unit))
     perp = torch.stack((-unit[..., 1], unit[..., 0]), -1)
@@ -259,12 +259,59 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
     weighted = torch.zeros(bshape + [m + 3], dtype=torch.bool, device=dev)
     weighted[..., -1] = True
     mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
-                                     t_fut.expand(bshape + [horizon]))
+                                           t_fut.expand(bshape + [horizon]), traceable)
     mean = mean + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)
     loglik = loglik + progress_weight * speeds.to(dtype).view(n_p, 1)
     i = n_p * n_q
     return expand_flexibility(mean.reshape(batch + [i, horizon, 2]), cov.reshape(batch + [i, horizon, horizon]),
                               loglik.reshape(batch + [i]), flex, log_flex_prior)
+
+
+def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
+                        moves: torch.Tensor, goal_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
+                        traceable: bool = False) -> Bases:
+    """Evasive fallback bases of the robot: brake, back off, step aside.
+
+    Args:
+        history: ``(..., m, 2)`` the robot's past positions; goal ``(..., 2)``.
+        moves: ``(E, 3)`` rows ``(forward, left, time)``: the robot's GP
+            conditioned on its history and on reaching ``forward`` metres
+            towards its goal and ``left`` metres to its left ``time`` seconds
+            from now, then holding there (``(0, 0, t)``: brake to a stop).
+            Without a goal direction (at the goal) every move is a stop.
+
+    Returns:
+        ``Bases`` ``(..., E * S, T, 2)``; the log-weight is the flexibility
+        prior only (they are chosen by risk, never by weight).
+    """
+    dtype = history.dtype
+    dev = history.device
+    m = history.shape[-2]
+    cur = history[..., -1, :]  # shape: (..., 2)
+    t_hist = history_times(m, dt, dtype, dev)
+    t_fut = future_times(m, horizon, dt, dtype, dev)
+    to_goal = goal - cur
+    dist = torch.sqrt((to_goal * to_goal).sum(-1) + eps(dtype))  # shape: (...)
+    unit = torch.where((dist > 1e-6).unsqueeze(-1), to_goal / dist.unsqueeze(-1), torch.zeros_like(to_goal))
+    perp = torch.stack((-unit[..., 1], unit[..., 0]), -1)
+    mv = moves.to(dtype)
+    n_e = mv.shape[0]
+    offset = unit.unsqueeze(-2) * mv[:, 0:1] + perp.unsqueeze(-2) * mv[:, 1:2]  # shape: (..., E, 2)
+    batch = list(cur.shape[:-1])
+    bshape = batch + [n_e]
+    t_hit = (t_hist[-1] + mv[:, 2].clamp_min(dt)).expand(bshape)
+    centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).expand(bshape + [m, 2])
+    y_cond = torch.cat((centred, offset.unsqueeze(-2), offset.unsqueeze(-2)), -2)
+    t_cond = torch.cat((t_hist.expand(bshape + [m]), t_hit.unsqueeze(-1),
+                        torch.maximum(t_fut[-1].expand(bshape), t_hit + dt).unsqueeze(-1)), -1)
+    n_cond = torch.cat((hyper[3].to(dtype).expand(bshape + [m]),
+                        torch.full(bshape + [2], goal_noise * goal_noise, dtype=dtype, device=dev)), -1)
+    c_mask = torch.ones(bshape + [m + 2], dtype=torch.bool, device=dev)
+    weighted = torch.zeros(bshape + [m + 2], dtype=torch.bool, device=dev)
+    mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
+                                           t_fut.expand(bshape + [horizon]), traceable)
+    mean = mean + cur.unsqueeze(-2).unsqueeze(-2)
+    return expand_flexibility(mean, cov, loglik, flex, log_flex_prior)
 
 
 # Public entry points taking a ``TimeKernel`` module; the ``*_hyper`` twins take

@@ -73,7 +73,7 @@ def build_proposer(spec: Dict[str, Any], config: SIGPConfig) -> nn.Module:
     """The proposer of ``spec`` (``proposer_spec``'s output) in ``config``'s dtype."""
     name = spec.get("name")
     if name == "heuristic":
-        return HeuristicProposer(torch.tensor(config.ped_intents, dtype=config.torch_dtype))
+        return HeuristicProposer(torch.tensor(config.ped_intent_table, dtype=config.torch_dtype))
     if name == "learned":
         from .learn import LearnedProposer
 

@@ -7,6 +7,7 @@ import torch
 OVERLAP_MODES = ("pointwise", "paper-joint", "small-radius")
 POINTWISE_METHODS = ("table", "exact")
 SELECTION_MODES = ("star", "full", "sampled")
+RISK_WEIGHTS = ("prior", "conditional")
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
@@ -49,6 +50,18 @@ class SIGPConfig:
             (1: the paper's joint mixture). Larger values make a likely
             collision cost more than the robot's detour and progress terms;
             2 is this project's measured default (README, navigation results).
+        safety_horizon: seconds ahead (a multiple of ``dt``; 0: off) over
+            which the chance constraint holds: a regular robot basis is
+            feasible only if at every step of it the probability of contact
+            (within ``contact_distance``) with anybody is at most
+            ``max_collision_prob``; the argmax runs over the feasible bases.
+        max_collision_prob: the constraint's bound, in ``(0, 1]``.
+        risk_weights: ``"prior"`` (each person's basis weights as observed:
+            people cannot react within the window) | ``"conditional"`` (the
+            weights conditioned on the robot basis, ``w Lambda^beta``).
+        evasive_moves: fallback robot bases ``(forward m, left m, time s)``
+            in the goal frame (brake, back off, sidestep); taken only when no
+            regular basis is feasible, then the least risky basis of all.
         selection: ``"star"`` | ``"full"`` | ``"sampled"``.
         num_samples: joint bases drawn by ``"sampled"``.
         max_enumeration: ``"full"`` enumerates exactly up to this many joint
@@ -81,6 +94,12 @@ class SIGPConfig:
     pointwise_method: str = "table"
     overlap_substeps: int = 1
     interaction_weight: float = 2.0
+    safety_horizon: float = 1.2
+    max_collision_prob: float = 0.1
+    risk_weights: str = "prior"
+    evasive_moves: Tuple[Tuple[float, float, float], ...] = (
+        (0.0, 0.0, 0.8), (-0.6, 0.0, 1.2), (0.0, 0.5, 0.8), (0.0, -0.5, 0.8), (0.0, 1.0, 1.2), (0.0, -1.0, 1.2),
+        (-0.5, 0.8, 1.2), (-0.5, -0.8, 1.2))
     selection: str = "star"
     num_samples: int = 500
     max_enumeration: int = 200_000
@@ -110,6 +129,14 @@ class SIGPConfig:
             bad("robot_laterals", "must not be empty")
         if len(self.ped_intents) == 0 or not all(len(p) in (2, 3) and p[0] > 0 for p in self.ped_intents):
             bad("ped_intents", "must be non-empty (speed_factor > 0, turn_angle[, log_prior]) tuples")
+        if not self.safety_horizon >= 0:
+            bad("safety_horizon", "must be >= 0 (seconds; 0 turns the chance constraint off)")
+        if not 0.0 < self.max_collision_prob <= 1.0:
+            bad("max_collision_prob", "must be in (0, 1]")
+        if self.risk_weights not in RISK_WEIGHTS:
+            bad("risk_weights", f"must be one of {RISK_WEIGHTS}")
+        if not all(len(e) == 3 and e[2] > 0 for e in self.evasive_moves):
+            bad("evasive_moves", "must be (forward, left, time > 0) triples")
         if self.overlap not in OVERLAP_MODES:
             bad("overlap", f"must be one of {OVERLAP_MODES}")
         if self.pointwise_method not in POINTWISE_METHODS:
@@ -127,6 +154,12 @@ class SIGPConfig:
     def num_robot_bases(self) -> int:
         """``L``."""
         return len(self.robot_speeds) * len(self.robot_laterals) * len(self.robot_flex_scales)
+
+    @property
+    def num_fallback_bases(self) -> int:
+        """``E``: evasive robot bases (``evasive_moves`` x robot flexibility scales);
+        ``robot_basis`` indices ``L .. L + E - 1`` are these."""
+        return len(self.evasive_moves) * len(self.robot_flex_scales)
 
     @property
     def ped_intent_table(self) -> Tuple[Tuple[float, float, float], ...]:

@@ -66,7 +66,6 @@ an attribute of the same name (tuples as lists; ``dt``, ``horizon``,
 ``config_json`` (``SIGPConfig.to_dict()`` as JSON).
 """
 import argparse
-import contextlib
 import copy
 import dataclasses
 import json
@@ -75,26 +74,20 @@ import os
 import sys
 import tempfile
 import time
-from typing import Dict, Iterator, List, Optional, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import torch
 from torch import nn
 
-from . import overlap as _overlap
-from . import posterior as _posterior
-from .bases import Bases, constant_velocity_estimate_hyper, pedestrian_bases_hyper, robot_bases_hyper
+from . import core
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
-from .numerics import eps, jitter
-from .overlap import (_reach_for, _table_b_max, log_noncollision_normalised, log_noncollision_table,
-                      log_noncollision_small_radius, log_overlap_marginals, log_overlap_paper_joint,
-                      noncollision_table, refine_steps)
-from .select import argmax_star, select_sampled
+from .validate import _vals_str, check_tensors
 
 FORMATS = ("torchscript", "export")
 #: Selection modes the exported module supports, per format.
 SUPPORTED_SELECTION = {"torchscript": ("star", "sampled"), "export": ("star",)}
 
-Out = Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
+Out = Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
 
 
 class ExportError(RuntimeError):
@@ -109,207 +102,11 @@ def _plain(v):
     return v
 
 
-def _shape_str(shape: List[int]) -> str:
-    if len(shape) == 1:
-        return "(" + str(shape[0]) + ",)"
-    return "(" + ", ".join([str(s) for s in shape]) + ")"
-
-
-def _vals_str(t: torch.Tensor) -> str:
-    vals: List[float] = t.reshape(-1).tolist()
-    return "[" + ", ".join([str(v) for v in vals]) + "]"
-
-
-def _dtype_str(d: torch.dtype) -> str:
-    """``str(dtype)`` (TorchScript prints a dtype as its number)."""
-    if d == torch.float32:
-        return "torch.float32"
-    if d == torch.float64:
-        return "torch.float64"
-    if d == torch.float16:
-        return "torch.float16"
-    if d == torch.bfloat16:
-        return "torch.bfloat16"
-    if d == torch.bool:
-        return "torch.bool"
-    if d == torch.uint8:
-        return "torch.uint8"
-    if d == torch.int8:
-        return "torch.int8"
-    if d == torch.int16:
-        return "torch.int16"
-    if d == torch.int32:
-        return "torch.int32"
-    if d == torch.int64:
-        return "torch.int64"
-    if d == torch.complex64:
-        return "torch.complex64"
-    if d == torch.complex128:
-        return "torch.complex128"
-    return "dtype " + str(d)
-
-
-def _real(t: torch.Tensor, name: str, dtype: torch.dtype) -> torch.Tensor:
-    if t.dtype == torch.bool or t.is_complex():
-        raise ValueError(name + ": expected real numbers, got dtype " + _dtype_str(t.dtype))
-    return t.to(dtype)
-
-
-def _first_bad(bad: torch.Tensor) -> List[int]:
-    idx: List[int] = torch.nonzero(bad)[0].tolist()
-    return idx
-
-
-def _check_scene(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Optional[torch.Tensor],
-                 am: Optional[torch.Tensor], dtype: torch.dtype, batched: bool
-                 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """TorchScript twin of ``validate.check_scene`` (same checks and messages).
-
-    Returns robot history, goal, pedestrian history (masked entries zeroed)
-    and mask, each with a leading batch dim.
-    """
-    pre = "scene " if batched else ""
-    lead = 1 if batched else 0
-    rh = _real(rh, "robot_history", dtype)
-    rg = _real(rg, "robot_goal", dtype)
-    ph = _real(ph, "peds_history", dtype)
-    if not batched:
-        rh = rh.unsqueeze(0)
-        rg = rg.unsqueeze(0)
-        ph = ph.unsqueeze(0)
-    if rh.dim() != 3 or rh.shape[-1] != 2 or rh.shape[-2] < 1:
-        raise ValueError("robot_history: expected shape " + ("(B, m, 2)" if batched else "(m, 2)")
-                         + " with m >= 1, got " + _shape_str(rh.shape[1 - lead:]))
-    bsz = rh.shape[0]
-    if rg.dim() != 2 or rg.shape[0] != bsz or rg.shape[1] != 2:
-        raise ValueError("robot_goal: expected shape " + ("(B, 2)" if batched else "(2,)") + ", got "
-                         + _shape_str(rg.shape[1 - lead:]))
-    if ph.numel() == 0 and ph.dim() < 4:
-        ph = ph.reshape(bsz, 0, rh.shape[1], 2)
-    if ph.dim() != 4 or ph.shape[-1] != 2 or ph.shape[0] != bsz or ph.shape[-2] < 1:
-        raise ValueError("peds_history: expected shape " + ("(B, n, m, 2)" if batched else "(n, m, 2)")
-                         + ", got " + _shape_str(ph.shape[1 - lead:]))
-    n = ph.shape[1]
-    m = ph.shape[2]
-    bad = ~torch.isfinite(rh).all(-1)
-    if bool(bad.any()):
-        ix = _first_bad(bad)
-        raise ValueError("robot_history: " + (pre + str(ix[0]) + ", " if batched else "") + "step "
-                         + str(ix[1]) + " is not finite: " + _vals_str(rh[ix[0], ix[1]]))
-    bad = ~torch.isfinite(rg).all(-1)
-    if bool(bad.any()):
-        ix = _first_bad(bad)
-        raise ValueError("robot_goal: " + (pre + str(ix[0]) + " " if batched else "") + "is not finite: "
-                         + _vals_str(rg[ix[0]]))
-    want = [bsz, n, m] if batched else [n, m]
-    if pm is None:
-        mask = torch.ones([bsz, n, m], dtype=torch.bool, device=ph.device)
-    else:
-        mask = pm
-        if not batched:
-            mask = mask.unsqueeze(0)
-        if mask.dtype != torch.bool:
-            raise ValueError("peds_mask: expected a bool tensor (True = observed), got dtype "
-                             + _dtype_str(mask.dtype))
-        if mask.numel() == 0 and n == 0:
-            mask = mask.reshape(bsz, 0, m)
-        if mask.dim() != 3 or mask.shape[0] != bsz or mask.shape[1] != n or mask.shape[2] != m:
-            raise ValueError("peds_mask: expected shape " + _shape_str(want) + " matching peds_history, got "
-                             + _shape_str(mask.shape[1 - lead:]))
-    if am is not None:
-        if am.dtype != torch.bool or am.dim() != 2 or am.shape[0] != bsz or am.shape[1] != n:
-            raise ValueError("agent_mask: expected a bool tensor of shape " + _shape_str([bsz, n]) + ", got "
-                             + _dtype_str(am.dtype) + " " + _shape_str(am.shape))
-        mask = mask & am.unsqueeze(-1)
-    bad = mask & ~torch.isfinite(ph).all(-1)
-    if bool(bad.any()):
-        ix = _first_bad(bad)
-        where = (pre + str(ix[0]) + ", " if batched else "") + "pedestrian " + str(ix[1]) + ", step " + str(ix[2])
-        raise ValueError("peds_history: " + where + " is not finite (" + _vals_str(ph[ix[0], ix[1], ix[2]])
-                         + "); mark missing observations False in peds_mask instead")
-    ph = torch.where(mask.unsqueeze(-1), ph, torch.zeros_like(ph))
-    return rh, rg, ph, mask
-
-
-# ------------------------------------------------------ torch.export twins
-# ``torch.export`` cannot trace Python control flow on tensor values (``if
-# bool(t.any())``, ``raise``), so these replace the three places of the eager
-# path that have it. They compute the same values; they are also plain eager
-# code (used only while tracing for ``torch.export``).
-def _per_step_export(a: torch.Tensor, b: torch.Tensor, method: str, table: Optional[torch.Tensor]) -> torch.Tensor:
-    """``overlap._per_step`` (which no longer branches on tensor values)."""
-    return _overlap._per_step(a, b, method, table)
-
-
-def log_overlap_marginals_export(mean_a: torch.Tensor, var_a: torch.Tensor, mean_b: torch.Tensor,
-                                 var_b: torch.Tensor, radius: float, mode: str, method: str,
-                                 table: Optional[torch.Tensor], sparse: bool = True) -> torch.Tensor:
-    """``overlap.log_overlap_marginals`` for ``torch.export``: the same sparse
-    skip of far pairs (``nonzero`` gives a data-dependent number of near
-    pairs, which ``torch.export`` supports) or, with ``sparse=False``, a
-    dense mask (every pair evaluated, far steps set to 0: same values, slower)."""
-    diff = mean_a - mean_b
-    gap = torch.sqrt((diff * diff).sum(-1))
-    var = var_a + var_b
-    gap, var = torch.broadcast_tensors(gap, var)
-    if mode == "pointwise":
-        sd = torch.sqrt(var.clamp_min(eps(var.dtype)))
-        inv = 1.0 / sd
-        if not sparse:
-            return _per_step_export(gap * inv, inv * radius, method, table).sum(-1)
-        a = (gap * inv).flatten(0, -2)  # shape: (P, T)
-        b = (inv * radius).flatten(0, -2)
-        near = ((a - b) < _reach_for(method)).any(-1)  # shape: (P,)
-        idx = torch.nonzero(near).squeeze(-1)
-        vals = _per_step_export(a.index_select(0, idx), b.index_select(0, idx), method, table).sum(-1)
-        out = torch.zeros(a.shape[0], dtype=a.dtype, device=a.device).index_copy(0, idx, vals)
-        return out.reshape(gap.shape[:-1])
-    if mode == "small-radius":
-        return log_noncollision_small_radius(gap, var, radius).sum(-1)
-    raise ValueError("mode '" + mode + "' needs full covariances")
-
-
-def cholesky_jitter_export(matrix: torch.Tensor) -> torch.Tensor:
-    """``numerics.cholesky_jitter`` without control flow: all four attempts of
-    its jitter schedule (base, then x10 up to three times, one jitter for the
-    whole batch) are factorised and the first that succeeds for every matrix
-    is taken, i.e. the same result; when none does the result is NaN (caught
-    by the module's final finiteness assert) instead of an exception."""
-    c = matrix.shape[-1]
-    scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
-    eye = torch.eye(c, dtype=matrix.dtype, device=matrix.device)
-    base = jitter(matrix.dtype)
-    chols: List[torch.Tensor] = []
-    oks: List[torch.Tensor] = []
-    first_attempt = 0 if matrix.dtype == torch.float64 else 1  # as numerics.cholesky_jitter
-    for attempt in range(first_attempt, 5):
-        j = base * (10.0 ** (attempt - 1)) if attempt > 0 else 0.0
-        chol, info = torch.linalg.cholesky_ex(matrix + (j * scale)[..., None, None] * eye)
-        chols.append(chol)
-        oks.append((info == 0).all())
-    ok = torch.stack(oks)  # shape: (attempts,)
-    first = torch.argmax(ok.to(torch.int32)).unsqueeze(0)  # first success (argmax: first maximum)
-    chol = torch.stack(chols).index_select(0, first).squeeze(0)
-    return torch.where(ok.any(), chol, torch.full_like(chol, float("nan")))
-
-
-@contextlib.contextmanager
-def _export_friendly_cholesky() -> Iterator[None]:
-    """While tracing for ``torch.export``, route ``posterior.gp_condition_hyper``
-    through ``cholesky_jitter_export`` (its own retry loop reads tensor values
-    in Python, which ``torch.export`` cannot trace)."""
-    original = _posterior.cholesky_jitter
-    _posterior.cholesky_jitter = cholesky_jitter_export
-    try:
-        yield
-    finally:
-        _posterior.cholesky_jitter = original
-
-
 # ------------------------------------------------------------------ modules
 class _PlannerCore(nn.Module):
-    """Trained parameters (buffers), configuration (attributes) and the
-    inference path of ``SIGPPlanner._plan_checked``, for scripting/export."""
+    """Trained parameters (a ``core.PlannerParams`` as buffers), configuration
+    (attributes) and the proposer; ``_plan`` runs the core's functions, the
+    same ones ``SIGPPlanner.plan`` runs."""
 
     def __init__(self, planner, fmt: str) -> None:
         super().__init__()
@@ -320,24 +117,17 @@ class _PlannerCore(nn.Module):
                               f"re-export with --selection star")
         dt = cfg.torch_dtype
         with torch.no_grad():
-            def buf(name: str, t: torch.Tensor) -> None:
-                self.register_buffer(name, t.detach().to(dt).clone().contiguous())
-
-            buf("robot_hyper", planner.robot_kernel.hyper())
-            buf("ped_hyper", planner.ped_kernel.hyper())
-            buf("robot_flex", planner.robot_flex())
-            buf("ped_flex", planner.ped_flex())
-            buf("robot_log_flex_prior", torch.log_softmax(planner.robot_flex_logits, -1))
-            buf("ped_log_flex_prior", torch.log_softmax(planner.ped_flex_logits, -1))
-            buf("robot_speeds", planner.robot_speeds)
-            buf("robot_laterals", planner.robot_laterals)
-            buf("noncollision_table", noncollision_table(dt, torch.device("cpu")))
+            params = planner.params()
+            for name in core.PlannerParams._fields:
+                buf_name = "noncollision_table" if name == "table" else name
+                buf_name = "evasive_moves" if name == "evasive" else buf_name
+                self.register_buffer(buf_name, getattr(params, name).detach().to(dt).clone().contiguous())
         proposer = copy.deepcopy(planner.proposer).eval()
         for p in proposer.parameters():
             p.requires_grad_(False)
         self.proposer = proposer
         # configuration, as plain attributes (readable after loading, from C++ too);
-        # tuples become lists (of lists) of floats; robot_speeds/robot_laterals are the buffers
+        # tuples become lists (of lists) of floats; robot_speeds/robot_laterals/evasive_moves are buffers
         for f in dataclasses.fields(cfg):
             if f.name in self._buffers:
                 continue
@@ -347,65 +137,39 @@ class _PlannerCore(nn.Module):
         self.num_ped_bases = int(cfg.num_ped_bases)
         self.config_json = json.dumps(cfg.to_dict(), sort_keys=True)
         self.format = fmt
+        settings = core.settings_from_config(cfg, traceable=fmt == "export")
+        self.safety_steps = settings.safety_steps
+        self.ped_contact_distance = settings.ped_contact_distance
+        self.traceable = settings.traceable
 
-    def _log_lambda(self, robot: Bases, peds: Bases) -> torch.Tensor:
-        """``SIGPPlanner.log_lambda``: ``(B, L, n, K)``."""
-        rm = robot.mean.unsqueeze(-3).unsqueeze(-3)  # shape: (B, L, 1, 1, T, 2)
-        pm = peds.mean.unsqueeze(-5)  # shape: (B, 1, n, K, T, 2)
-        if self.overlap == "paper-joint":
-            return log_overlap_paper_joint(rm, robot.cov.unsqueeze(-3).unsqueeze(-3), pm, peds.cov.unsqueeze(-5))
-        table: Optional[torch.Tensor] = None
-        if self.pointwise_method == "table":
-            table = self.noncollision_table
-        r_mean, r_var = refine_steps(robot.mean, robot.var, self.overlap_substeps)
-        p_mean, p_var = refine_steps(peds.mean, peds.var, self.overlap_substeps)
-        rm = r_mean.unsqueeze(-3).unsqueeze(-3)  # shape: (B, L, 1, 1, T', 2)
-        pm = p_mean.unsqueeze(-5)  # shape: (B, 1, n, K, T', 2)
-        rv = r_var.unsqueeze(-2).unsqueeze(-2)  # shape: (B, L, 1, 1, T')
-        pv = p_var.unsqueeze(-4)  # shape: (B, 1, n, K, T')
-        return self._marginals(rm, rv, pm, pv, table)
+    def _params(self) -> core.PlannerParams:
+        return core.PlannerParams(self.robot_hyper, self.ped_hyper, self.robot_flex, self.ped_flex,
+                                  self.robot_log_flex_prior, self.ped_log_flex_prior, self.robot_speeds,
+                                  self.robot_laterals, self.evasive_moves, self.noncollision_table)
 
-    def _marginals(self, rm: torch.Tensor, rv: torch.Tensor, pm: torch.Tensor, pv: torch.Tensor,
-                   table: Optional[torch.Tensor]) -> torch.Tensor:
-        return log_overlap_marginals(rm, rv, pm, pv, self.contact_distance, self.overlap, self.pointwise_method,
-                                     table)
+    def _settings(self) -> core.PlanSettings:
+        return core.PlanSettings(self.dt, self.horizon, self.history, self.robot_history, self.max_speed,
+                                 self.ped_goal_noise, self.robot_goal_noise, self.robot_via_noise,
+                                 self.robot_progress_weight, self.contact_distance, self.ped_contact_distance,
+                                 self.overlap, self.pointwise_method, self.overlap_substeps,
+                                 self.interaction_weight, self.selection, self.num_samples, self.seed,
+                                 self.safety_steps, self.max_collision_prob, self.risk_weights, self.traceable)
 
-    def _select(self, robot: Bases, peds: Bases, log_lam: torch.Tensor, valid: torch.Tensor
-                ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        if self.selection == "star":
-            return argmax_star(robot.log_w, peds.log_w, log_lam, valid)
-        if self.selection == "sampled":
+    def _plan(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> Out:
+        """The core's plan of checked ``(B, ...)`` inputs."""
+        p = self._params()
+        s = self._settings()
+        ph, pm, valid, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
+        goals, log_prior = self.proposer(ph, pm, current, endpoint)
+        terms = core.joint_terms(p, s, rh, rg, ph, pm, valid, goals, log_prior, True, True)
+        gen: Optional[torch.Generator] = None
+        if s.selection == "sampled":
             # stateless: a generator seeded with ``seed`` on every call (the
             # eager planner's generator instead carries over between calls)
             gen = torch.Generator()
-            gen.manual_seed(self.seed)
-            return select_sampled(robot.log_w, peds.log_w, log_lam, self.num_samples, gen, valid)
-        raise ValueError("selection '" + self.selection + "' is not supported by the exported module "
-                         "(supported: 'star', 'sampled')")
-
-    def _plan(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> Out:
-        """``SIGPPlanner._plan_checked`` on checked ``(B, ...)`` inputs."""
-        m = min(self.history, ph.shape[-2])
-        pm = pm[..., -m:]
-        ph = ph[..., -m:, :]
-        valid = pm.any(-1)  # shape: (B, n)
-        m_r = min(self.robot_history, rh.shape[-2])
-        robot = robot_bases_hyper(self.robot_hyper, rh[..., -m_r:, :], rg, self.dt, self.horizon, self.max_speed,
-                                  self.robot_speeds, self.robot_laterals, self.robot_goal_noise,
-                                  self.robot_via_noise, self.robot_flex, self.robot_log_flex_prior,
-                                  self.robot_progress_weight)
-        current, endpoint = constant_velocity_estimate_hyper(self.ped_hyper, ph, pm, self.dt, self.horizon)
-        goals, log_prior = self.proposer(ph, pm, current, endpoint)
-        peds = pedestrian_bases_hyper(self.ped_hyper, ph, pm, self.dt, self.horizon, goals, self.ped_goal_noise,
-                                      self.ped_flex, self.ped_log_flex_prior, log_prior)
-        log_lam = self.interaction_weight * self._log_lambda(robot, peds)  # shape: (B, L, n, K)
-        l_idx, k_idx, score = self._select(robot, peds, log_lam, valid)
-        ar = torch.arange(rh.shape[0], device=rh.device)
-        mean = robot.mean[ar, l_idx]  # shape: (B, T, 2)
-        vel = (mean[:, 0] - rh[:, -1]) / self.dt
-        speed = torch.sqrt((vel * vel).sum(-1, keepdim=True))
-        vel = vel * (self.max_speed / speed.clamp_min(self.max_speed))
-        return vel, mean, l_idx, k_idx, score
+            gen.manual_seed(s.seed)
+        vel, mean, _, l_idx, k_idx, score, _, feasible, risk = core.select_plan(s, rh, terms, gen)
+        return vel, mean, l_idx, k_idx, score, feasible, risk
 
 
 class ScriptedPlanner(_PlannerCore):
@@ -416,7 +180,7 @@ class ScriptedPlanner(_PlannerCore):
         super().__init__(planner, "torchscript")
 
     def _checked_out(self, out: Out, rh: torch.Tensor, rg: torch.Tensor) -> Out:
-        vel, mean, l_idx, k_idx, score = out
+        vel, mean, l_idx, k_idx, score, feasible, risk = out
         names = ["velocity", "robot_mean", "score"]
         tensors = [vel, mean, score]
         for i in range(3):
@@ -428,19 +192,20 @@ class ScriptedPlanner(_PlannerCore):
     def forward(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
                 peds_mask: Optional[torch.Tensor] = None) -> Out:
         """Plan one step in one scene: ``(m_r, 2), (2,), (n, m, 2), (n, m) bool`` ->
-        velocity ``(2,)``, robot_mean ``(T, 2)``, robot_basis ``()``, ped_bases ``(n,)``, score ``()``."""
-        rh, rg, ph, pm = _check_scene(robot_history, robot_goal, peds_history, peds_mask, None,
-                                      self.robot_hyper.dtype, False)
-        vel, mean, l_idx, k_idx, score = self._checked_out(self._plan(rh, rg, ph, pm), rh, rg)
-        return vel[0], mean[0], l_idx[0], k_idx[0], score[0]
+        velocity ``(2,)``, robot_mean ``(T, 2)``, robot_basis ``()``, ped_bases ``(n,)``, score ``()``,
+        feasible ``()`` bool, risk ``()``."""
+        rh, rg, ph, pm, _ = check_tensors(robot_history, robot_goal, peds_history, peds_mask, None,
+                                          self.robot_hyper.dtype, False)
+        vel, mean, l_idx, k_idx, score, feasible, risk = self._checked_out(self._plan(rh, rg, ph, pm), rh, rg)
+        return vel[0], mean[0], l_idx[0], k_idx[0], score[0], feasible[0], risk[0]
 
     @torch.jit.export
     def plan_batch(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
                    peds_mask: Optional[torch.Tensor] = None, agent_mask: Optional[torch.Tensor] = None) -> Out:
         """``B`` scenes padded to ``n`` pedestrians: ``(B, m_r, 2), (B, 2), (B, n, m, 2),
         (B, n, m) bool, (B, n) bool`` -> the outputs of ``forward`` with a leading ``B``."""
-        rh, rg, ph, pm = _check_scene(robot_history, robot_goal, peds_history, peds_mask, agent_mask,
-                                      self.robot_hyper.dtype, True)
+        rh, rg, ph, pm, _ = check_tensors(robot_history, robot_goal, peds_history, peds_mask, agent_mask,
+                                          self.robot_hyper.dtype, True)
         return self._checked_out(self._plan(rh, rg, ph, pm), rh, rg)
 
 
@@ -459,20 +224,12 @@ class ExportPlanner(_PlannerCore):
     names the argument but not the pedestrian or step (an exported graph
     cannot format tensor values into a message); shapes and dtypes by the
     program's input checks (torch.export's own messages). ``peds_mask`` is
-    required; there is no ``plan_batch``. The three data-dependent branches of
-    the eager path are rewritten without Python control flow (same values):
-    ``log_overlap_marginals_export``, ``_per_step_export``,
-    ``cholesky_jitter_export``.
+    required; there is no ``plan_batch``. The planning itself is the core's,
+    run with ``PlanSettings.traceable`` (no Python branch on tensor values).
     """
 
-    def __init__(self, planner, sparse_overlap: bool = True) -> None:
+    def __init__(self, planner) -> None:
         super().__init__(planner, "export")
-        self.sparse_overlap = bool(sparse_overlap)
-
-    def _marginals(self, rm: torch.Tensor, rv: torch.Tensor, pm: torch.Tensor, pv: torch.Tensor,
-                   table: Optional[torch.Tensor]) -> torch.Tensor:
-        return log_overlap_marginals_export(rm, rv, pm, pv, self.contact_distance, self.overlap,
-                                            self.pointwise_method, table, self.sparse_overlap)
 
     def forward(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
                 peds_mask: torch.Tensor) -> Out:
@@ -494,10 +251,10 @@ class ExportPlanner(_PlannerCore):
         ph = peds_history.index_select(1, keep).to(dtype).unsqueeze(0)
         pm = peds_mask.index_select(1, keep).unsqueeze(0)
         ph = torch.where(pm.unsqueeze(-1), ph, torch.zeros_like(ph))
-        vel, mean, l_idx, k_idx, score = self._plan(rh, rg, ph, pm)
+        vel, mean, l_idx, k_idx, score, feasible, risk = self._plan(rh, rg, ph, pm)
         torch._assert_async(torch.isfinite(vel).all() & torch.isfinite(mean).all() & torch.isfinite(score).all(),
                             "plan produced a non-finite velocity, robot_mean or score (please report this scene)")
-        return vel[0], mean[0], l_idx[0], k_idx[0], score[0]
+        return vel[0], mean[0], l_idx[0], k_idx[0], score[0], feasible[0], risk[0]
 
 
 # --------------------------------------------------------------- exporters
@@ -539,7 +296,7 @@ def export_program(planner, max_peds: int = 4096):
     m = torch.export.Dim("m", min=cfg.history, max=4096)
     m_r = torch.export.Dim("m_r", min=cfg.robot_history, max=4096)
     dyn = {"robot_history": {0: m_r}, "robot_goal": None, "peds_history": {0: n, 1: m}, "peds_mask": {0: n, 1: m}}
-    with torch.no_grad(), _export_friendly_cholesky():
+    with torch.no_grad():
         try:
             return torch.export.export(module, ex, dynamic_shapes=dyn, strict=False)
         except Exception as err:  # noqa: BLE001 - re-raised with context
@@ -633,7 +390,7 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
     """
     cfg = planner.config
     gen = torch.Generator().manual_seed(seed)
-    worst = {"velocity": 0.0, "robot_mean": 0.0, "score": 0.0}
+    worst = {"velocity": 0.0, "robot_mean": 0.0, "score": 0.0, "risk": 0.0}
     bad: List[str] = []
     n_bad = 0
     eager_s = 0.0
@@ -650,7 +407,7 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
         t0 = time.perf_counter()
         ref = planner.plan(rh, rg, ph, pm)
         t1 = time.perf_counter()
-        vel, mean, l_idx, k_idx, score = module(rh, rg, ph, pm)
+        vel, mean, l_idx, k_idx, score, feasible, risk = module(rh, rg, ph, pm)
         t2 = time.perf_counter()
         eager_s += t1 - t0
         mod_s += t2 - t1
@@ -659,8 +416,10 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
             why.append(f"robot basis {int(l_idx)} != {int(ref.robot_basis)}")
         if k_idx.shape != ref.ped_bases.shape or not torch.equal(k_idx, ref.ped_bases):
             why.append("pedestrian bases differ")
+        if bool(feasible) != bool(ref.feasible):
+            why.append(f"feasible {bool(feasible)} != {bool(ref.feasible)}")
         for name, got, want in (("velocity", vel, ref.velocity), ("robot_mean", mean, ref.robot_mean),
-                                ("score", score, ref.score)):
+                                ("score", score, ref.score), ("risk", risk, ref.risk)):
             if got.shape != want.shape:
                 why.append(f"{name} shape {tuple(got.shape)} != {tuple(want.shape)}")
                 continue

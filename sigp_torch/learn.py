@@ -357,41 +357,33 @@ class JointTerms(NamedTuple):
 
 def joint_terms(planner: nn.Module, robot_history: torch.Tensor, robot_goal: torch.Tensor,
                 crowd_history: torch.Tensor, crowd_mask: torch.Tensor, crowd_valid: Optional[torch.Tensor] = None,
-                has_robot: Optional[torch.Tensor] = None, interaction: bool = True,
-                pruned: bool = True) -> JointTerms:
-    """Bases and log-overlaps of a ``SIGPPlanner`` for a batch of scenes.
+                has_robot: Optional[torch.Tensor] = None, interaction: bool = True) -> JointTerms:
+    """Bases and log-overlaps of a ``SIGPPlanner`` for a batch of scenes: the
+    planner's own core terms (``SIGPPlanner.terms``: the same functions that
+    plan), regular robot bases only.
 
     Args:
-        planner: a ``SIGPPlanner`` (its ``robot_bases``, ``pedestrian_bases``,
-            ``log_lambda``).
+        planner: a ``SIGPPlanner``.
         robot_history: ``(B, m_r, 2)`` (all observed); robot_goal ``(B, 2)``.
         crowd_history: ``(B, n, m, 2)``; crowd_mask ``(B, n, m)``.
         crowd_valid: ``(B, n)`` crowd members to use (default: any observation).
         has_robot: ``(B,)`` False for scenes without a robot (default all True).
         interaction: False sets ``log Lambda = 0`` (independent agents).
-        pruned: compute ``log Lambda`` with ``log_lambda_pruned`` (same values
-            as ``planner.log_lambda`` on the valid crowd members, faster).
     """
     valid = crowd_mask.any(-1)
     if crowd_valid is not None:
         valid = valid & crowd_valid
     crowd_mask = crowd_mask & valid.unsqueeze(-1)
     crowd_history = crowd_history * crowd_mask.unsqueeze(-1).to(crowd_history.dtype)
-    robot = planner.robot_bases(robot_history, robot_goal)
-    peds = planner.pedestrian_bases(crowd_history, crowd_mask)
     bsz = robot_history.shape[0]
     if has_robot is None:
         has_robot = torch.ones(bsz, dtype=torch.bool, device=robot_history.device)
-    if interaction and crowd_history.shape[-3] > 0:
-        if pruned:
-            log_lam = log_lambda_pruned(planner, robot, peds, valid & has_robot.unsqueeze(-1))
-        else:
-            log_lam = planner.log_lambda(robot, peds)
-        log_lam = log_lam * has_robot.view(bsz, 1, 1, 1).to(log_lam.dtype)
-    else:
-        shape = (bsz, robot.log_w.shape[-1]) + peds.log_w.shape[-2:]
-        log_lam = torch.zeros(shape, dtype=peds.log_w.dtype, device=peds.log_w.device)
-    return JointTerms(robot, peds, log_lam, valid, has_robot, planner.robot_flex(), planner.ped_flex())
+    inter = bool(interaction) and crowd_history.shape[-3] > 0
+    # the overlap is skipped for scenes without a robot (then it is zeroed anyway)
+    t = planner.terms(robot_history, robot_goal, crowd_history, crowd_mask, with_evasive=False,
+                      interaction=inter, valid=valid & has_robot.unsqueeze(-1), risk=False)
+    log_lam = t.log_lambda * has_robot.view(bsz, 1, 1, 1).to(t.log_lambda.dtype)
+    return JointTerms(t.robot, t.peds, log_lam, valid, has_robot, planner.robot_flex(), planner.ped_flex())
 
 
 def joint_log_likelihood(terms: JointTerms, robot_future: torch.Tensor, crowd_future: torch.Tensor,
@@ -685,68 +677,3 @@ class JointNLL(nn.Module):
             anchor = nll.new_zeros(())
         return {"loss": loss, "nll": nll, "selection": selection, "anchor": anchor, "loglik": loglik, "count": count,
                 "terms": terms, "crowd_future": crowd_fut, "crowd_future_mask": crowd_fmask}
-
-
-# ------------------------------------------------------- faster robot-crowd overlap
-
-
-def log_lambda_pruned(planner: nn.Module, robot: Bases, peds: Bases,
-                      valid: Optional[torch.Tensor] = None) -> torch.Tensor:
-    """``planner.log_lambda(robot, peds)`` ``(..., L, n, K)``, computed faster.
-
-    Same values (mode ``"pointwise"``; other modes fall back to the planner):
-    flexibility scales share their intention's mean, so the gaps are computed
-    once per pair of *intentions*, pairs that are beyond reach of contact even
-    with the largest flexibilities of both are skipped (they are exactly 0 in
-    the planner too), and only the remaining pairs are expanded over the
-    flexibility scales and evaluated by the planner's per-step method.
-    ``valid`` ``(..., n)``: crowd members to evaluate (the others get 0).
-    """
-    from . import overlap as ov
-
-    cfg = planner.config
-    if cfg.overlap != "pointwise":
-        return planner.log_lambda(robot, peds)
-    s_r = planner.raw_robot_flex.shape[0]
-    s_p = planner.raw_ped_flex.shape[0]
-    batch = robot.mean.shape[:-3]
-    l_all, t = robot.mean.shape[-3], robot.mean.shape[-2]
-    n, k_all = peds.mean.shape[-4], peds.mean.shape[-3]
-    li, ii = l_all // s_r, k_all // s_p
-    rho = cfg.contact_distance
-    method = cfg.pointwise_method
-    table = ov.noncollision_table(robot.mean.dtype, robot.mean.device) if method == "table" else None
-    reach = ov._reach_for(method)
-    rm = robot.mean.reshape(batch + (li, s_r, t, 2))[..., 0, :, :]  # shape: (..., Li, T, 2)
-    pm = peds.mean.reshape(batch + (n, ii, s_p, t, 2))[..., 0, :, :]  # shape: (..., n, I, T, 2)
-    rv = robot.var.reshape(batch + (li, s_r, t))  # shape: (..., Li, Sr, T)
-    pv = peds.var.reshape(batch + (n, ii, s_p, t))  # shape: (..., n, I, S, T)
-    with torch.no_grad():
-        diff = rm.unsqueeze(-3).unsqueeze(-3) - pm.unsqueeze(-5)  # shape: (..., Li, n, I, T, 2)
-        gap = torch.sqrt((diff * diff).sum(-1))
-        sd_max = torch.sqrt((rv.amax(-2).unsqueeze(-2).unsqueeze(-2) + pv.amax(-2).unsqueeze(-4))
-                            .clamp_min(ov.eps(rv.dtype)))
-        # (a - b) at the largest spread is the smallest over the flexibility scales when gap > rho
-        near = ((gap - rho) / sd_max < reach).any(-1)  # shape: (..., Li, n, I)
-        if valid is not None:
-            near = near & valid.unsqueeze(-2).unsqueeze(-1)
-    nb = int(torch.tensor(batch).prod()) if len(batch) else 1
-    near = near.reshape(nb, li, n, ii)
-    idx = torch.nonzero(near)  # shape: (P, 4)
-    rm_f = rm.reshape(nb, li, t, 2)
-    pm_f = pm.reshape(nb, n, ii, t, 2)
-    rv_f = rv.reshape(nb, li, s_r, t)
-    pv_f = pv.reshape(nb, n, ii, s_p, t)
-    b_i, l_i, n_i, i_i = idx.unbind(-1)
-    d = rm_f[b_i, l_i] - pm_f[b_i, n_i, i_i]  # shape: (P, T, 2)
-    g = torch.sqrt((d * d).sum(-1))  # shape: (P, T)
-    var = rv_f[b_i, l_i].unsqueeze(-2) + pv_f[b_i, n_i, i_i].unsqueeze(-3)  # shape: (P, Sr, S, T)
-    sd = torch.sqrt(var.clamp_min(ov.eps(var.dtype)))
-    inv = 1.0 / sd
-    a = g.unsqueeze(-2).unsqueeze(-2) * inv
-    bb = inv * rho
-    vals = ov._per_step(a.reshape(-1, t), bb.reshape(-1, t), method, table).sum(-1)  # shape: (P*Sr*S,)
-    out = torch.zeros((nb, li, n, ii, s_r, s_p), dtype=vals.dtype, device=vals.device)
-    out = out.index_put((b_i, l_i, n_i, i_i), vals.reshape(-1, s_r, s_p))
-    out = out.permute(0, 1, 4, 2, 3, 5).reshape(batch + (l_all, n, k_all))
-    return out

@@ -31,25 +31,44 @@ def inv_softplus(x: torch.Tensor) -> torch.Tensor:
     return x + torch.log(-torch.expm1(-x))
 
 
-def cholesky_jitter(matrix: torch.Tensor) -> torch.Tensor:
+def cholesky_jitter(matrix: torch.Tensor, traceable: bool = False) -> torch.Tensor:
     """Lower Cholesky factor of symmetric PSD ``matrix`` (..., C, C) with jitter.
 
+    The schedule is per matrix (a batch never changes one matrix's factor):
     float64 first tries without jitter; then the jitter is ``jitter(dtype)``
-    times the mean diagonal (at least 1), raised tenfold up to three times
-    while the factorisation fails, then an error is raised.
+    times the matrix's mean diagonal (at least 1), raised tenfold up to three
+    times, each matrix taking the first attempt that factorises it; if one
+    never does, a ``ValueError``. ``traceable=True`` (for ``torch.export``,
+    which cannot branch on tensor values) factorises every attempt and selects
+    the same per-matrix result without Python branches; a matrix that never
+    factorises then gives NaN, which the exported module's output check reports.
     """
     c = matrix.shape[-1]
     scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
     eye = torch.eye(c, dtype=matrix.dtype, device=matrix.device)
     base = jitter(matrix.dtype)
-    # float64 first tries no jitter at all (exact where the matrix is PD)
-    first = 0 if matrix.dtype == torch.float64 else 1
-    for attempt in range(first, 5):
-        j = base * (10.0 ** (attempt - 1)) if attempt > 0 else 0.0
-        chol, info = torch.linalg.cholesky_ex(matrix + (j * scale)[..., None, None] * eye)
-        if bool((info == 0).all()):
-            return chol
-    raise ValueError("covariance is not positive definite even with jitter; check the kernel hyperparameters")
+    first = 0 if matrix.dtype == torch.float64 else 1  # float64: no jitter where the matrix is PD
+    chol, info = torch.linalg.cholesky_ex(matrix + (_attempt_jitter(base, first) * scale)[..., None, None] * eye)
+    ok = info == 0  # shape: (...)
+    for attempt in range(first + 1, 5):
+        if not traceable and bool(ok.all()):
+            break
+        c2, i2 = torch.linalg.cholesky_ex(matrix + (_attempt_jitter(base, attempt) * scale)[..., None, None] * eye)
+        take = (~ok) & (i2 == 0)
+        chol = torch.where(take[..., None, None], c2, chol)
+        ok = ok | take
+    if traceable:
+        return torch.where(ok[..., None, None], chol, torch.full_like(chol, float("nan")))
+    if not bool(ok.all()):
+        raise ValueError("covariance is not positive definite even with jitter; check the kernel hyperparameters")
+    return chol
+
+
+def _attempt_jitter(base: float, attempt: int) -> float:
+    """Relative jitter of attempt ``attempt`` (0: none, then ``base``, x10, x100, x1000)."""
+    if attempt == 0:
+        return 0.0
+    return base * (10.0 ** (attempt - 1))
 
 
 def safe_norm(x: torch.Tensor, dim: int = -1) -> torch.Tensor:

@@ -296,7 +296,7 @@ def _broadcast_chol(chol: torch.Tensor, diff: torch.Tensor) -> Tuple[torch.Tenso
 
 
 def log_overlap_paper_joint(mean_a: torch.Tensor, cov_a: torch.Tensor,
-                            mean_b: torch.Tensor, cov_b: torch.Tensor) -> torch.Tensor:
+                            mean_b: torch.Tensor, cov_b: torch.Tensor, traceable: bool = False) -> torch.Tensor:
     """The paper's whole-trajectory coefficient ``log(w (1 - exp(-d2 / 2)))``.
 
     Means ``(..., T, 2)``, covariances ``(..., T, T)`` shared by x and y, so the
@@ -305,7 +305,7 @@ def log_overlap_paper_joint(mean_a: torch.Tensor, cov_a: torch.Tensor,
     diff = mean_a - mean_b  # shape: (..., T, 2)
     cov = cov_a + cov_b  # shape: (..., T, T)
     t = cov.shape[-1]
-    chol = cholesky_jitter(cov)
+    chol = cholesky_jitter(cov, traceable)
     chol, diff = _broadcast_chol(chol, diff)
     z = torch.linalg.solve_triangular(chol, diff, upper=False)  # shape: (..., T, 2)
     d2 = (z * z).sum((-1, -2))

@@ -8,12 +8,14 @@ from typing import List, Optional, Tuple
 import torch
 from torch import nn
 
-from .bases import Bases, HeuristicProposer, constant_velocity_estimate, pedestrian_bases, robot_bases
+from . import core
+from .bases import Bases, HeuristicProposer, pedestrian_bases_hyper
 from .config import SIGPConfig
+from .core import CoreTerms, PlannerParams, PlanSettings, settings_from_config
 from .kernels import TimeKernel
 from .numerics import inv_softplus
-from .overlap import log_overlap_marginals, log_overlap_paper_joint, noncollision_table, refine_steps
-from .select import argmax_star, coordinate_ascent, enumerate_full, logsumexp_star, select_sampled
+from .overlap import noncollision_table
+from .select import coordinate_ascent, enumerate_full
 from .validate import check_scene
 
 
@@ -27,7 +29,11 @@ class PlanOutput:
     ``[0, K)``, -1 for pedestrians with no observation; score ``()`` its
     ``log alpha``; log_normaliser ``()`` the star mixture's log-normaliser;
     method: how the selection was made ("star", "sampled",
-    "exact-enumeration", "coordinate-ascent"); seconds: wall time of the plan.
+    "exact-enumeration", "coordinate-ascent", "soft-star"); seconds: wall
+    time of the plan; feasible ``()`` bool: a regular basis met the chance
+    constraint (else the robot took the least risky basis, possibly evasive);
+    risk ``()``: the chosen basis's worst contact probability over the safety
+    window (0 when the constraint is off).
     """
 
     velocity: torch.Tensor
@@ -39,6 +45,15 @@ class PlanOutput:
     log_normaliser: torch.Tensor
     method: str
     seconds: float = 0.0
+    feasible: Optional[torch.Tensor] = None
+    risk: Optional[torch.Tensor] = None
+
+    def squeeze0(self) -> "PlanOutput":
+        """The single scene of a batch of one."""
+        return PlanOutput(self.velocity[0], self.robot_mean[0], self.robot_var[0], self.robot_basis[0],
+                          self.ped_bases[0], self.score[0], self.log_normaliser[0], self.method, self.seconds,
+                          None if self.feasible is None else self.feasible[0],
+                          None if self.risk is None else self.risk[0])
 
 
 class SIGPPlanner(nn.Module):
@@ -74,6 +89,8 @@ class SIGPPlanner(nn.Module):
             torch.tensor(cfg.ped_intent_table, dtype=dt))
         self.register_buffer("robot_speeds", torch.tensor(cfg.robot_speeds, dtype=dt), persistent=False)
         self.register_buffer("robot_laterals", torch.tensor(cfg.robot_laterals, dtype=dt), persistent=False)
+        self.register_buffer("evasive_moves", torch.tensor(cfg.evasive_moves, dtype=dt).reshape(-1, 3),
+                             persistent=False)
         self._generator = torch.Generator().manual_seed(cfg.seed)
 
     # ----------------------------------------------------------------- parts
@@ -85,57 +102,65 @@ class SIGPPlanner(nn.Module):
         """Robot flexibility scales ``(S_r,)``."""
         return nn.functional.softplus(self.raw_robot_flex)
 
-    def pedestrian_bases(self, history: torch.Tensor, mask: torch.Tensor) -> Bases:
-        """Bases ``(..., n, K, T, 2)`` of pedestrians ``(..., n, m, 2)``."""
+    def params(self) -> PlannerParams:
+        """The core's ``PlannerParams`` from this planner's parameters
+        (differentiable: gradients flow back to the parameters)."""
         cfg = self.config
-        m = min(cfg.history, history.shape[-2])
-        history = history[..., -m:, :]
-        mask = mask[..., -m:]
-        current, endpoint = constant_velocity_estimate(self.ped_kernel, history, mask, cfg.dt, cfg.horizon)
-        goals, log_prior = self.proposer(history, mask, current, endpoint)
-        return pedestrian_bases(self.ped_kernel, history, mask, cfg.dt, cfg.horizon, goals, cfg.ped_goal_noise,
-                                self.ped_flex(), torch.log_softmax(self.ped_flex_logits, -1), log_prior)
+        dt = cfg.torch_dtype
+        table = noncollision_table(dt, self.robot_speeds.device) if cfg.pointwise_method == "table" \
+            else self.robot_speeds.new_zeros(0)
+        return PlannerParams(self.robot_kernel.hyper(), self.ped_kernel.hyper(), self.robot_flex(), self.ped_flex(),
+                             torch.log_softmax(self.robot_flex_logits, -1), torch.log_softmax(self.ped_flex_logits, -1),
+                             self.robot_speeds, self.robot_laterals, self.evasive_moves, table)
 
-    def robot_bases(self, history: torch.Tensor, goal: torch.Tensor) -> Bases:
-        """Bases ``(..., L, T, 2)`` of the robot from its history ``(..., m, 2)``."""
-        cfg = self.config
-        m = min(cfg.robot_history, history.shape[-2])
-        return robot_bases(self.robot_kernel, history[..., -m:, :], goal, cfg.dt, cfg.horizon, cfg.max_speed,
-                           self.robot_speeds, self.robot_laterals, cfg.robot_goal_noise, cfg.robot_via_noise,
-                           self.robot_flex(), torch.log_softmax(self.robot_flex_logits, -1), cfg.robot_progress_weight)
+    def settings(self) -> PlanSettings:
+        """The core's ``PlanSettings`` of this planner's config."""
+        return settings_from_config(self.config)
+
+    def pedestrian_bases(self, history: torch.Tensor, mask: torch.Tensor) -> Bases:
+        """Bases ``(B, n, K, T, 2)`` of pedestrians ``(B, n, m, 2)`` (one leading batch dim)."""
+        p, s = self.params(), self.settings()
+        ph, pm, _, current, endpoint = core.pedestrian_inputs(p, s, history, mask)
+        goals, log_prior = self.proposer(ph, pm, current, endpoint)
+        return pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
+                                      p.ped_log_flex_prior, log_prior)
+
+    def robot_bases(self, history: torch.Tensor, goal: torch.Tensor, with_evasive: bool = False) -> Bases:
+        """Bases ``(B, L, T, 2)`` of the robot from its history ``(B, m, 2)`` (``L + E`` with the evasive ones)."""
+        return core.robot_bases_all(self.params(), self.settings(), history, goal, with_evasive)
 
     def log_lambda(self, robot: Bases, peds: Bases) -> torch.Tensor:
-        """Robot-pedestrian log-overlaps ``(..., L, n, K)``."""
-        cfg = self.config
-        rm = robot.mean.unsqueeze(-3).unsqueeze(-3)  # shape: (..., L, 1, 1, T, 2)
-        pm = peds.mean.unsqueeze(-5)  # shape: (..., 1, n, K, T, 2)
-        if cfg.overlap == "paper-joint":
-            return log_overlap_paper_joint(rm, robot.cov.unsqueeze(-3).unsqueeze(-3), pm, peds.cov.unsqueeze(-5))
-        table = noncollision_table(rm.dtype, rm.device) if cfg.pointwise_method == "table" else None
-        r_mean, r_var = refine_steps(robot.mean, robot.var, cfg.overlap_substeps)
-        p_mean, p_var = refine_steps(peds.mean, peds.var, cfg.overlap_substeps)
-        rm = r_mean.unsqueeze(-3).unsqueeze(-3)  # shape: (..., L, 1, 1, T', 2)
-        pm = p_mean.unsqueeze(-5)  # shape: (..., 1, n, K, T', 2)
-        rv = r_var.unsqueeze(-2).unsqueeze(-2)  # shape: (..., L, 1, 1, T')
-        pv = p_var.unsqueeze(-4)  # shape: (..., 1, n, K, T')
-        return log_overlap_marginals(rm, rv, pm, pv, cfg.contact_distance, cfg.overlap, cfg.pointwise_method, table)
+        """Robot-pedestrian log-overlaps ``(B, L, n, K)`` (unweighted)."""
+        valid = torch.ones(peds.mean.shape[:2], dtype=torch.bool, device=peds.mean.device)
+        return core.robot_crowd_overlap(self.params(), self.settings(), robot, peds, valid, 0)[0]
 
     def log_lambda_peds(self, peds: Bases) -> torch.Tensor:
-        """Pedestrian-pedestrian log-overlaps ``(..., n, K, n, K)`` (symmetric)."""
-        cfg = self.config
-        a_m = peds.mean.unsqueeze(-3).unsqueeze(-3)  # shape: (..., n, K, 1, 1, T, 2)
-        b_m = peds.mean.unsqueeze(-5).unsqueeze(-5)  # shape: (..., 1, 1, n, K, T, 2)
-        if cfg.overlap == "paper-joint":
-            return log_overlap_paper_joint(a_m, peds.cov.unsqueeze(-3).unsqueeze(-3), b_m,
-                                           peds.cov.unsqueeze(-5).unsqueeze(-5))
-        table = noncollision_table(a_m.dtype, a_m.device) if cfg.pointwise_method == "table" else None
-        f_mean, f_var = refine_steps(peds.mean, peds.var, cfg.overlap_substeps)
-        a_m = f_mean.unsqueeze(-3).unsqueeze(-3)  # shape: (..., n, K, 1, 1, T', 2)
-        b_m = f_mean.unsqueeze(-5).unsqueeze(-5)  # shape: (..., 1, 1, n, K, T', 2)
-        a_v = f_var.unsqueeze(-2).unsqueeze(-2)  # shape: (..., n, K, 1, 1, T')
-        b_v = f_var.unsqueeze(-4).unsqueeze(-4)  # shape: (..., 1, 1, n, K, T')
-        return log_overlap_marginals(a_m, a_v, b_m, b_v, 2.0 * cfg.ped_radius, cfg.overlap,
-                                     cfg.pointwise_method, table)
+        """Pedestrian-pedestrian log-overlaps ``(B, n, K, n, K)`` (symmetric)."""
+        return core.crowd_crowd_overlap(self.params(), self.settings(), peds)
+
+    def terms(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor,
+              with_evasive: bool = True, interaction: bool = True, valid: Optional[torch.Tensor] = None,
+              risk: bool = True) -> CoreTerms:
+        """The core's terms for checked inputs (``check_scene``): bases, weighted
+        log-overlaps and (``risk``) the contact probabilities of the safety
+        window. ``valid (B, n)`` restricts the pedestrians (default: every
+        observed one)."""
+        p, s = self.params(), self.settings()
+        if not risk:
+            s = s._replace(safety_steps=0)
+        ph, pm, observed, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
+        goals, log_prior = self.proposer(ph, pm, current, endpoint)
+        use = observed if valid is None else observed & valid
+        return core.joint_terms(p, s, rh, rg, ph, pm, use, goals, log_prior, with_evasive, interaction)
+
+    def joint_terms(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor
+                    ) -> Tuple[Bases, Bases, torch.Tensor, torch.Tensor]:
+        """The regular terms of the star joint mixture for checked inputs:
+        robot bases ``(B, L, ...)``, pedestrian bases ``(B, n, K, ...)``, the
+        weighted log-overlaps ``beta log Lambda (B, L, n, K)`` and the mask of
+        observed pedestrians ``(B, n)``."""
+        t = self.terms(rh, rg, ph, pm, with_evasive=False)
+        return t.robot, t.peds, t.log_lambda, t.valid
 
     # ------------------------------------------------------------- inference
     @torch.no_grad()
@@ -151,11 +176,11 @@ class SIGPPlanner(nn.Module):
             peds_mask: ``(n, m)`` bool, True where observed (default: all).
 
         Returns:
-            ``PlanOutput`` without batch dims.
+            ``PlanOutput`` without batch dims. Runs without gradients; see
+            ``soft_plan`` for the differentiable plan.
         """
         out = self.plan_batch(robot_history, robot_goal, peds_history, peds_mask, _batched=False)
-        return PlanOutput(out.velocity[0], out.robot_mean[0], out.robot_var[0], out.robot_basis[0],
-                          out.ped_bases[0], out.score[0], out.log_normaliser[0], out.method, out.seconds)
+        return out.squeeze0()
 
     @torch.no_grad()
     def plan_batch(self, robot_history, robot_goal, peds_history, peds_mask=None, agent_mask=None,
@@ -178,71 +203,79 @@ class SIGPPlanner(nn.Module):
         out.seconds = time.perf_counter() - start
         return out
 
-    def joint_terms(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor
-                    ) -> Tuple[Bases, Bases, torch.Tensor, torch.Tensor]:
-        """The terms of the star joint mixture for checked inputs (``check_scene``):
-        robot bases ``(..., L, ...)``, pedestrian bases ``(..., n, K, ...)``, the
-        weighted log-overlaps ``beta log Lambda (..., L, n, K)`` and the mask of
-        observed pedestrians ``(..., n)``. Every selection mode scores these."""
-        cfg = self.config
-        m = min(cfg.history, ph.shape[-2])
-        pm = pm[..., -m:]
-        ph = ph[..., -m:, :]
-        valid = pm.any(-1)  # shape: (B, n)
-        robot = self.robot_bases(rh, rg)
-        peds = self.pedestrian_bases(ph, pm)
-        log_lam = cfg.interaction_weight * self.log_lambda(robot, peds)  # shape: (B, L, n, K)
-        return robot, peds, log_lam, valid
+    def soft_plan(self, robot_history, robot_goal, peds_history, peds_mask=None, temperature: float = 1.0
+                  ) -> PlanOutput:
+        """The differentiable plan of one scene.
+
+        ``velocity`` is the first-step velocity expected under the star
+        posterior over the (feasible) robot bases at ``1 / temperature``
+        (``core.soft_select``), differentiable with respect to every input
+        tensor and every parameter; it tends to ``plan()``'s velocity as
+        ``temperature -> 0``. ``score`` and ``log_normaliser`` are the tempered
+        mixture's log-normaliser; the other fields describe the most likely basis.
+        """
+        if not temperature > 0:
+            raise ValueError(f"temperature: must be > 0, got {temperature!r}")
+        rh, rg, ph, pm, _ = check_scene(robot_history, robot_goal, peds_history, peds_mask,
+                                        self.config.torch_dtype, batched=False)
+        s = self.settings()
+        terms = self.terms(rh, rg, ph, pm)
+        vel, log_norm, log_p = core.soft_select(s, rh, terms, float(temperature))
+        hard = core.select_plan(s._replace(selection="star"), rh, terms, None)
+        return PlanOutput(vel, hard[1], hard[2], hard[3], hard[4], log_norm, log_norm, "soft-star",
+                          feasible=hard[7], risk=hard[8]).squeeze0()
 
     def _plan_checked(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> PlanOutput:
         cfg = self.config
-        robot, peds, log_lam, valid = self.joint_terms(rh, rg, ph, pm)
-        log_z, _ = logsumexp_star(robot.log_w, peds.log_w, log_lam, valid)
-        methods: List[str] = []
-        if cfg.selection == "star":
-            l_idx, k_idx, score = argmax_star(robot.log_w, peds.log_w, log_lam, valid)
-            methods.append("star")
-        elif cfg.selection == "sampled":
-            l_idx, k_idx, score = select_sampled(robot.log_w, peds.log_w, log_lam, cfg.num_samples,
-                                                 self._generator, valid)
-            methods.append("sampled")
+        s = self.settings()
+        terms = self.terms(rh, rg, ph, pm)
+        if cfg.selection == "full":
+            vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk, methods = self._select_full(s, rh, terms)
         else:
-            l_idx, k_idx, score, methods = self._select_full(robot, peds, log_lam, valid)
-        bsz = rh.shape[0]
-        ar = torch.arange(bsz)
-        mean = robot.mean[ar, l_idx]  # shape: (B, T, 2)
-        var = robot.var[ar, l_idx]  # shape: (B, T)
-        vel = (mean[:, 0] - rh[:, -1]) / cfg.dt
-        speed = torch.sqrt((vel * vel).sum(-1, keepdim=True))
-        vel = vel * (cfg.max_speed / speed.clamp_min(cfg.max_speed))
+            vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk = core.select_plan(s, rh, terms,
+                                                                                          self._generator)
+            methods = [cfg.selection]
         for name, t in (("velocity", vel), ("robot_mean", mean), ("score", score)):
             if not bool(torch.isfinite(t).all()):
                 raise ValueError(f"plan produced a non-finite {name}; inputs: robot at {rh[:, -1].tolist()}, "
                                  f"goal {rg.tolist()} (please report this scene)")
         uniq = sorted(set(methods))
-        return PlanOutput(vel, mean, var, l_idx, k_idx, score, log_z, ",".join(uniq))
+        return PlanOutput(vel, mean, var, l_idx, k_idx, score, log_z, ",".join(uniq), feasible=feasible, risk=risk)
 
-    def _select_full(self, robot: Bases, peds: Bases, log_lam: torch.Tensor, valid: torch.Tensor
-                     ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, List[str]]:
+    def _select_full(self, s: PlanSettings, rh: torch.Tensor, terms: CoreTerms):
+        """Selection with the pedestrian-pedestrian terms (exact enumeration when
+        small, coordinate ascent from the star solution otherwise), over the
+        robot bases the chance constraint allows."""
         cfg = self.config
+        robot, peds, log_lam, valid = terms.robot, terms.peds, terms.log_lambda, terms.valid
         lam_pp = cfg.interaction_weight * self.log_lambda_peds(peds)  # shape: (B, n, K, n, K)
-        l_star, k_star, _ = argmax_star(robot.log_w, peds.log_w, log_lam, valid)
+        vel0, _, _, l_star, k_star, _, log_z, feasible, _ = core.select_plan(s._replace(selection="star"), rh,
+                                                                                terms, None)
+        best, _ = (peds.log_w.unsqueeze(1) + log_lam).max(-1)
+        best = torch.where(valid.unsqueeze(1), best, torch.zeros_like(best))
+        allowed, _, risk_all = core.allowed_bases(s, terms, robot.log_w + best.sum(-1))
+        lw = torch.where(allowed, robot.log_w, torch.full_like(robot.log_w, -1e30))
         ls, ks, ss, methods = [], [], [], []
-        big_l = robot.log_w.shape[-1]
+        big_l = int(allowed[0].numel())
         k = peds.log_w.shape[-1]
-        for b in range(robot.log_w.shape[0]):
+        for b in range(lw.shape[0]):
             n_act = int(valid[b].sum())
             if big_l * float(k) ** n_act <= cfg.max_enumeration:
-                l_b, k_b, s_b = enumerate_full(robot.log_w[b], peds.log_w[b], log_lam[b], lam_pp[b], valid[b])
+                l_b, k_b, s_b = enumerate_full(lw[b], peds.log_w[b], log_lam[b], lam_pp[b], valid[b])
                 methods.append("exact-enumeration")
             else:
-                l_b, k_b, s_b, _ = coordinate_ascent(robot.log_w[b], peds.log_w[b], log_lam[b], lam_pp[b],
+                l_b, k_b, s_b, _ = coordinate_ascent(lw[b], peds.log_w[b], log_lam[b], lam_pp[b],
                                                      l_star[b], k_star[b], valid[b])
                 methods.append("coordinate-ascent")
             ls.append(l_b)
             ks.append(k_b)
             ss.append(s_b)
-        return torch.stack(ls), torch.stack(ks), torch.stack(ss), methods
+        l_idx, k_idx, score = torch.stack(ls), torch.stack(ks), torch.stack(ss)
+        ar = torch.arange(rh.shape[0])
+        mean = robot.mean[ar, l_idx]
+        var = robot.var[ar, l_idx]
+        vel = core.velocity_of(s, rh, mean)
+        return vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk_all[ar, l_idx], methods
 
     @classmethod
     def from_checkpoint(cls, path=None, crowd_only: bool = False, **config_changes) -> "SIGPPlanner":

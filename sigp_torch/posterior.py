@@ -28,7 +28,8 @@ def gp_condition(kernel: TimeKernel, t_cond: torch.Tensor, y_cond: torch.Tensor,
 
 def gp_condition_hyper(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch.Tensor,
                        noise_var: torch.Tensor, mask: torch.Tensor, weighted: torch.Tensor,
-                       t_pred: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                       t_pred: torch.Tensor, traceable: bool = False
+                       ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Posterior of a 2-D trajectory GP (TorchScript-compatible).
 
     Args:
@@ -41,6 +42,7 @@ def gp_condition_hyper(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch.
             log-likelihood. The result is ``log p(y_w | y_before)``: points are
             taken in order, so put what is conditioned on first.
         t_pred: ``(..., T)`` prediction times.
+        traceable: Cholesky without Python branches (``numerics.cholesky_jitter``).
 
     Returns:
         mean ``(..., T, 2)``, covariance ``(..., T, T)`` (per coordinate),
@@ -51,7 +53,7 @@ def gp_condition_hyper(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch.
     k_cc = time_kernel(t_cond, t_cond, hyper)  # shape: (..., C, C)
     both = maskf.unsqueeze(-1) * maskf.unsqueeze(-2)
     k_cc = k_cc * both + torch.diag_embed(noise_var * maskf + (1.0 - maskf))
-    chol = cholesky_jitter(k_cc)  # shape: (..., C, C)
+    chol = cholesky_jitter(k_cc, traceable)  # shape: (..., C, C)
     y = y_cond * maskf.unsqueeze(-1)
     alpha = torch.linalg.solve_triangular(chol, y, upper=False)  # shape: (..., C, 2)
     k_pc = time_kernel(t_pred, t_cond, hyper) * maskf.unsqueeze(-2)  # shape: (..., T, C)

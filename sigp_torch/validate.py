@@ -1,6 +1,12 @@
 """Input checks for the planner: a clear ``ValueError`` naming the argument,
-the agent and the step, instead of a silent NaN downstream."""
-from typing import Optional, Tuple
+the agent and the step, instead of a silent NaN downstream.
+
+Two steps, shared by every path: ``check_scene`` converts Python input
+(lists, numpy, other dtypes) to tensors, naming the argument when it cannot,
+then calls ``check_tensors``, the scriptable check that the TorchScript
+module runs too.
+"""
+from typing import List, Optional, Tuple
 
 import torch
 
@@ -18,75 +24,153 @@ def _as_tensor(x, name: str, dtype: torch.dtype) -> torch.Tensor:
     return t.to(dtype)
 
 
-def _first_bad(bad: torch.Tensor) -> Tuple[int, ...]:
-    return tuple(int(v) for v in torch.nonzero(bad)[0])
+def _as_mask(x, name: str) -> Optional[torch.Tensor]:
+    if x is None or isinstance(x, torch.Tensor):
+        return x
+    try:
+        return torch.as_tensor(x)
+    except Exception as err:  # noqa: BLE001 - re-raised with the argument's name
+        raise ValueError(f"{name}: cannot be converted to a tensor ({err})") from None
 
 
 def check_scene(robot_history, robot_goal, peds_history, peds_mask, dtype: torch.dtype,
                 batched: bool = False, agent_mask=None
                 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Validate and convert one scene (or a batch of scenes when ``batched``).
-
-    Shapes (``B`` only when batched): robot_history ``(B, m_r, 2)``,
-    robot_goal ``(B, 2)``, peds_history ``(B, n, m, 2)``, peds_mask
-    ``(B, n, m)`` bool or None (all observed), agent_mask ``(B, n)`` bool or None.
-
-    Masked entries of ``peds_history`` may hold anything (even NaN); they are
-    zeroed. Returns the tensors with a leading batch dim and the agent mask.
-    """
-    pre = "scene " if batched else ""
+    """Convert and validate one scene (or a batch of scenes when ``batched``);
+    see ``check_tensors`` for the shapes and the result."""
     rh = _as_tensor(robot_history, "robot_history", dtype)
     rg = _as_tensor(robot_goal, "robot_goal", dtype)
     ph = _as_tensor(peds_history, "peds_history", dtype)
+    return check_tensors(rh, rg, ph, _as_mask(peds_mask, "peds_mask"), _as_mask(agent_mask, "agent_mask"),
+                         dtype, batched)
+
+
+def _shape_str(shape: List[int]) -> str:
+    if len(shape) == 1:
+        return "(" + str(shape[0]) + ",)"
+    return "(" + ", ".join([str(s) for s in shape]) + ")"
+
+
+def _vals_str(t: torch.Tensor) -> str:
+    vals: List[float] = t.reshape(-1).tolist()
+    return "[" + ", ".join([str(v) for v in vals]) + "]"
+
+
+def _dtype_str(d: torch.dtype) -> str:
+    """``str(dtype)`` (TorchScript prints a dtype as its number)."""
+    if d == torch.float32:
+        return "torch.float32"
+    if d == torch.float64:
+        return "torch.float64"
+    if d == torch.float16:
+        return "torch.float16"
+    if d == torch.bfloat16:
+        return "torch.bfloat16"
+    if d == torch.bool:
+        return "torch.bool"
+    if d == torch.uint8:
+        return "torch.uint8"
+    if d == torch.int8:
+        return "torch.int8"
+    if d == torch.int16:
+        return "torch.int16"
+    if d == torch.int32:
+        return "torch.int32"
+    if d == torch.int64:
+        return "torch.int64"
+    if d == torch.complex64:
+        return "torch.complex64"
+    if d == torch.complex128:
+        return "torch.complex128"
+    return "dtype " + str(d)
+
+
+def _real(t: torch.Tensor, name: str, dtype: torch.dtype) -> torch.Tensor:
+    if t.dtype == torch.bool or t.is_complex():
+        raise ValueError(name + ": expected real numbers, got dtype " + _dtype_str(t.dtype))
+    return t.to(dtype)
+
+
+def _first_bad(bad: torch.Tensor) -> List[int]:
+    idx: List[int] = torch.nonzero(bad)[0].tolist()
+    return idx
+
+
+def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Optional[torch.Tensor],
+                  am: Optional[torch.Tensor], dtype: torch.dtype, batched: bool
+                  ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The scriptable check of every path (eager ``check_scene``, TorchScript).
+
+    Shapes (``B`` only when batched): robot_history ``(B, m_r, 2)``,
+    robot_goal ``(B, 2)``, peds_history ``(B, n, m, 2)``, peds_mask
+    ``(B, n, m)`` bool or None (all observed), agent_mask ``(B, n)`` bool or
+    None. Returns robot history, goal, pedestrian history (masked entries
+    zeroed, so they may hold anything, even NaN), mask and agent mask, each
+    with a leading batch dim; a ``ValueError`` names the argument, scene,
+    pedestrian and step of the first problem.
+    """
+    pre = "scene " if batched else ""
     lead = 1 if batched else 0
+    rh = _real(rh, "robot_history", dtype)
+    rg = _real(rg, "robot_goal", dtype)
+    ph = _real(ph, "peds_history", dtype)
     if not batched:
-        rh, rg, ph = rh.unsqueeze(0), rg.unsqueeze(0), ph.unsqueeze(0)
+        rh = rh.unsqueeze(0)
+        rg = rg.unsqueeze(0)
+        ph = ph.unsqueeze(0)
     if rh.dim() != 3 or rh.shape[-1] != 2 or rh.shape[-2] < 1:
-        raise ValueError(f"robot_history: expected shape {'(B, m, 2)' if batched else '(m, 2)'} with m >= 1, "
-                         f"got {tuple(rh.shape[1 - lead:])}")
+        raise ValueError("robot_history: expected shape " + ("(B, m, 2)" if batched else "(m, 2)")
+                         + " with m >= 1, got " + _shape_str(rh.shape[1 - lead:]))
     bsz = rh.shape[0]
-    if rg.shape != (bsz, 2):
-        raise ValueError(f"robot_goal: expected shape {'(B, 2)' if batched else '(2,)'}, got {tuple(rg.shape[1 - lead:])}")
+    if rg.dim() != 2 or rg.shape[0] != bsz or rg.shape[1] != 2:
+        raise ValueError("robot_goal: expected shape " + ("(B, 2)" if batched else "(2,)") + ", got "
+                         + _shape_str(rg.shape[1 - lead:]))
     if ph.numel() == 0 and ph.dim() < 4:
         ph = ph.reshape(bsz, 0, rh.shape[1], 2)
     if ph.dim() != 4 or ph.shape[-1] != 2 or ph.shape[0] != bsz or ph.shape[-2] < 1:
-        raise ValueError(f"peds_history: expected shape {'(B, n, m, 2)' if batched else '(n, m, 2)'}, "
-                         f"got {tuple(ph.shape[1 - lead:])}")
-    n, m = ph.shape[1], ph.shape[2]
+        raise ValueError("peds_history: expected shape " + ("(B, n, m, 2)" if batched else "(n, m, 2)")
+                         + ", got " + _shape_str(ph.shape[1 - lead:]))
+    n = ph.shape[1]
+    m = ph.shape[2]
     bad = ~torch.isfinite(rh).all(-1)
     if bool(bad.any()):
-        b, step = _first_bad(bad)
-        raise ValueError(f"robot_history: {pre + str(b) + ', ' if batched else ''}step {step} is not finite: "
-                         f"{rh[b, step].tolist()}")
+        ix = _first_bad(bad)
+        raise ValueError("robot_history: " + (pre + str(ix[0]) + ", " if batched else "") + "step "
+                         + str(ix[1]) + " is not finite: " + _vals_str(rh[ix[0], ix[1]]))
     bad = ~torch.isfinite(rg).all(-1)
     if bool(bad.any()):
-        b = _first_bad(bad)[0]
-        raise ValueError(f"robot_goal: {pre + str(b) + ' ' if batched else ''}is not finite: {rg[b].tolist()}")
-    if peds_mask is None:
-        pm = torch.ones(bsz, n, m, dtype=torch.bool)
+        ix = _first_bad(bad)
+        raise ValueError("robot_goal: " + (pre + str(ix[0]) + " " if batched else "") + "is not finite: "
+                         + _vals_str(rg[ix[0]]))
+    want = [bsz, n, m] if batched else [n, m]
+    if pm is None:
+        mask = torch.ones([bsz, n, m], dtype=torch.bool, device=ph.device)
     else:
-        pm = torch.as_tensor(peds_mask)
+        mask = pm
         if not batched:
-            pm = pm.unsqueeze(0)
-        if pm.dtype != torch.bool:
-            raise ValueError(f"peds_mask: expected a bool tensor (True = observed), got dtype {pm.dtype}")
-        if pm.numel() == 0 and n == 0:
-            pm = pm.reshape(bsz, 0, m)
-        if tuple(pm.shape) != (bsz, n, m):
-            raise ValueError(f"peds_mask: expected shape {(bsz, n, m)[1 - lead:]} matching peds_history, "
-                             f"got {tuple(pm.shape[1 - lead:])}")
-    if agent_mask is None:
-        am = torch.ones(bsz, n, dtype=torch.bool)
-    else:
-        am = torch.as_tensor(agent_mask)
-        if am.dtype != torch.bool or tuple(am.shape) != (bsz, n):
-            raise ValueError(f"agent_mask: expected a bool tensor of shape {(bsz, n)}, got {am.dtype} {tuple(am.shape)}")
-    pm = pm & am.unsqueeze(-1)
-    bad = pm & ~torch.isfinite(ph).all(-1)
+            mask = mask.unsqueeze(0)
+        if mask.dtype != torch.bool:
+            raise ValueError("peds_mask: expected a bool tensor (True = observed), got dtype "
+                             + _dtype_str(mask.dtype))
+        if mask.numel() == 0 and n == 0:
+            mask = mask.reshape(bsz, 0, m)
+        if mask.dim() != 3 or mask.shape[0] != bsz or mask.shape[1] != n or mask.shape[2] != m:
+            raise ValueError("peds_mask: expected shape " + _shape_str(want) + " matching peds_history, got "
+                             + _shape_str(mask.shape[1 - lead:]))
+    agents = torch.ones([bsz, n], dtype=torch.bool, device=ph.device)
+    if am is not None:
+        if am.dtype != torch.bool or am.dim() != 2 or am.shape[0] != bsz or am.shape[1] != n:
+            raise ValueError("agent_mask: expected a bool tensor of shape " + _shape_str([bsz, n]) + ", got "
+                             + _dtype_str(am.dtype) + " " + _shape_str(am.shape))
+        agents = am
+        mask = mask & am.unsqueeze(-1)
+    bad = mask & ~torch.isfinite(ph).all(-1)
     if bool(bad.any()):
-        b, ped, step = _first_bad(bad)
-        where = (pre + str(b) + ", " if batched else "") + f"pedestrian {ped}, step {step}"
-        raise ValueError(f"peds_history: {where} is not finite ({ph[b, ped, step].tolist()}); "
-                         f"mark missing observations False in peds_mask instead")
-    ph = torch.where(pm.unsqueeze(-1), ph, torch.zeros_like(ph))
-    return rh, rg, ph, pm, am
+        ix = _first_bad(bad)
+        where = (pre + str(ix[0]) + ", " if batched else "") + "pedestrian " + str(ix[1]) + ", step " + str(ix[2])
+        raise ValueError("peds_history: " + where + " is not finite (" + _vals_str(ph[ix[0], ix[1], ix[2]])
+                         + "); mark missing observations False in peds_mask instead")
+    ph = torch.where(mask.unsqueeze(-1), ph, torch.zeros_like(ph))
+    return rh, rg, ph, mask, agents
+
+

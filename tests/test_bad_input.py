@@ -36,7 +36,7 @@ def assert_finite_plan(out, cfg, n):
         assert torch.isfinite(t).all(), (name, t)
     assert out.velocity.shape == (2,)
     assert float(out.velocity.norm()) <= cfg.max_speed * (1 + 1e-5)
-    assert 0 <= int(out.robot_basis) < cfg.num_robot_bases
+    assert 0 <= int(out.robot_basis) < cfg.num_robot_bases + cfg.num_fallback_bases
     assert out.ped_bases.shape == (n,)
     assert ((out.ped_bases >= -1) & (out.ped_bases < cfg.num_ped_bases)).all()
 

@@ -29,7 +29,7 @@ def test_default_checkpoint_scripts_to_the_same_plan():
     for seed, n in ((0, 0), (1, 2), (2, 9)):
         rh, goal, peds, mask = random_scene(n, planner.config.history, planner.config.dt, seed=seed)
         eager = planner.plan(rh, goal, peds, mask)
-        vel, mean, l_idx, k_idx, score = scripted(rh, goal, peds, mask)
+        vel, mean, l_idx, k_idx, score, *_ = scripted(rh, goal, peds, mask)
         assert int(l_idx) == int(eager.robot_basis)
         assert torch.equal(k_idx, eager.ped_bases)
         assert torch.allclose(vel, eager.velocity, rtol=1e-5, atol=1e-6)

@@ -18,7 +18,7 @@ from sigp_torch import SIGPConfig, SIGPPlanner
 from sigp_torch import export as E
 from sigp_torch.bases import HeuristicProposer
 from sigp_torch.numerics import cholesky_jitter
-from sigp_torch.overlap import _per_step, log_overlap_marginals, noncollision_table
+from sigp_torch.overlap import noncollision_table
 from sigp_torch.scenes import demo_scene
 
 CPP_DIR = Path(__file__).resolve().parent / "cpp"
@@ -97,7 +97,7 @@ def test_zero_and_one_pedestrians(planner, scripted):
     rh, rg, ph, pm = demo_scene()
     for peds, mask in ((ph[:0], pm[:0]), (torch.zeros(0), torch.zeros(0, dtype=torch.bool)), (ph[:1], pm[:1])):
         ref = planner.plan(rh, rg, peds, mask)
-        vel, mean, l_idx, k_idx, score = scripted(rh, rg, peds, mask)
+        vel, mean, l_idx, k_idx, score, feasible, risk = scripted(rh, rg, peds, mask)
         assert torch.equal(vel, ref.velocity) and torch.equal(score, ref.score)
         assert int(l_idx) == int(ref.robot_basis) and torch.equal(k_idx, ref.ped_bases)
     vel, *_ = scripted(rh, rg, ph)  # peds_mask defaults to all observed
@@ -118,13 +118,13 @@ def test_plan_batch_matches_eager(planner, scripted):
         ph[b, :n], pm[b, :n], am[b, :n] = s[2], s[3], True
     ph[0, 3] = float("nan")  # padding may hold anything
     ref = planner.plan_batch(rh, rg, ph, pm, am)
-    vel, mean, l_idx, k_idx, score = scripted.plan_batch(rh, rg, ph, pm, am)
+    vel, mean, l_idx, k_idx, score, feasible, risk = scripted.plan_batch(rh, rg, ph, pm, am)
     assert vel.shape == (3, 2) and mean.shape == (3, planner.config.horizon, 2) and k_idx.shape == (3, n_max)
     assert torch.equal(l_idx, ref.robot_basis) and torch.equal(k_idx, ref.ped_bases)
     assert torch.allclose(vel, ref.velocity, rtol=1e-5, atol=1e-6)
     assert torch.allclose(score, ref.score, rtol=1e-5, atol=1e-6)
     for b, s in enumerate(scenes):  # and each scene alone
-        v1, _, l1, _, _ = scripted(*s)
+        v1, _, l1, *_ = scripted(*s)
         assert int(l1) == int(l_idx[b]) and torch.allclose(v1, vel[b], rtol=1e-5, atol=1e-6)
 
 
@@ -231,7 +231,7 @@ def test_export_program_parity(planner, program):
     rh, rg, ph, pm = demo_scene()
     for n in (0, 1):  # sizes 0 and 1 are not specialised away by torch.export
         ref = planner.plan(rh, rg, ph[:n], pm[:n])
-        vel, _, l_idx, k_idx, score = module(rh, rg, ph[:n], pm[:n])
+        vel, _, l_idx, k_idx, score, *_ = module(rh, rg, ph[:n], pm[:n])
         assert torch.equal(vel, ref.velocity) and int(l_idx) == int(ref.robot_basis)
         assert k_idx.shape == (n,) and torch.equal(score, ref.score)
 
@@ -250,31 +250,24 @@ def test_export_program_checks_inputs(program):
         module(rh, rg, ph[:, -4:], pm[:, -4:])
 
 
-def test_export_twins_match_eager():
-    """The control-flow-free rewrites used for torch.export compute what the
-    eager functions compute, including their rare branches."""
-    gen = torch.Generator().manual_seed(0)
-    table = noncollision_table(torch.float32, torch.device("cpu"))
-    a = torch.rand(50, 12, generator=gen) * 50
-    b = torch.rand(50, 12, generator=gen) * 45  # some above the table's b <= 36: exact quadrature
-    assert bool((b > 36).any())
-    assert torch.allclose(E._per_step_export(a, b, "table", table), _per_step(a, b, "table", table),
-                          rtol=1e-6, atol=1e-6)
-    ma, mb = torch.randn(6, 1, 12, 2, generator=gen) * 2, torch.randn(1, 5, 12, 2, generator=gen) * 2
-    va, vb = torch.rand(6, 1, 12, generator=gen) * 0.3, torch.rand(1, 5, 12, generator=gen) * 0.3
-    want = log_overlap_marginals(ma, va, mb, vb, 0.85, "pointwise", "table", table)
-    for sparse in (True, False):
-        got = E.log_overlap_marginals_export(ma, va, mb, vb, 0.85, "pointwise", "table", table, sparse)
-        assert torch.allclose(got, want, rtol=1e-6, atol=1e-6)
-    mats = torch.eye(3).repeat(4, 1, 1)
+def test_traceable_cholesky_equals_eager_per_matrix():
+    """The export path's Cholesky (no Python branch on values) gives the eager
+    result, and the jitter is chosen per matrix: a hard matrix in the batch
+    does not change the others' factors."""
+    mats = torch.eye(3).repeat(4, 1, 1) * 2.0
     mats[1] = torch.tensor([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 1.0]]) - 2e-6 * torch.eye(3)
     with pytest.raises(RuntimeError):  # needs a larger jitter than the first attempt's
-        torch.linalg.cholesky(mats + 1e-6 * torch.eye(3))
-    assert torch.equal(E.cholesky_jitter_export(mats), cholesky_jitter(mats))
+        torch.linalg.cholesky(mats[1] + 1e-6 * torch.eye(3))
+    eager = cholesky_jitter(mats)
+    assert torch.equal(cholesky_jitter(mats, traceable=True), eager)
+    for i in (0, 2, 3):  # alone or in the batch with the hard matrix: the same factor
+        assert torch.equal(eager[i], cholesky_jitter(mats[i:i + 1])[0])
+    assert torch.allclose(eager[0], torch.eye(3) * 2.0 ** 0.5, atol=1e-5)
     mats[2] = -torch.eye(3)
     with pytest.raises(ValueError):
         cholesky_jitter(mats)
-    assert bool(torch.isnan(E.cholesky_jitter_export(mats)).all())
+    out = cholesky_jitter(mats, traceable=True)
+    assert bool(torch.isnan(out[2]).all()) and bool(torch.isfinite(out[[0, 1, 3]]).all())
 
 
 # ------------------------------------------------------- fresh process
@@ -423,13 +416,14 @@ def test_cpp_loader_matches_python(cpp_tools, tmp_path, artifacts, planner, scri
     got = {line.split()[0]: line.split()[1:] for line in proc.stdout.splitlines() if line.strip()}
     rh, rg, ph, pm = read_scene_txt(scene)
     ref = planner.plan(rh, rg, ph, pm)
-    vel, _, l_idx, k_idx, score = scripted(rh, rg, ph, pm)
+    vel, _, l_idx, k_idx, score, feasible, risk = scripted(rh, rg, ph, pm)
     assert torch.equal(vel, ref.velocity)
     cpp_vel = torch.tensor([float(v) for v in got["velocity"]])
     assert torch.allclose(cpp_vel, vel, rtol=1e-6, atol=1e-7), (cpp_vel, vel)
     assert int(got["robot_basis"][0]) == int(l_idx)
     assert [int(k) for k in got["ped_bases"]] == k_idx.tolist() and k_idx[3] == -1
     assert abs(float(got["score"][0]) - float(score)) <= 1e-6 * max(1.0, abs(float(score)))
+    assert int(got["feasible"][0]) == int(feasible) and abs(float(got["feasible"][2]) - float(risk)) <= 1e-6
     assert got["horizon"] == ["12", "dt", "0.4"]
     # a bad scene gives the module's message through libtorch
     bad = tmp_path / "bad.txt"

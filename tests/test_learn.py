@@ -16,7 +16,7 @@ from sigp_torch.evaluate import (choose_ego, constant_velocity, displacement_met
                                  intent_ranking, markdown_table)
 from sigp_torch.learn import (JointNLL, LearnedProposer, bases_log_density, crowd_marginal_log_density, crowd_posterior,
                               fan_intents, gaussian_log_density, joint_log_likelihood, joint_terms,
-                              log_lambda_pruned, split_ego)
+                              split_ego)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -124,26 +124,10 @@ def test_loss_uses_the_planners_log_lambda():
     pos, mask, am = tiny_window()
     nll = JointNLL(planner)
     terms = nll.terms(pos, mask, am, 4)[0]
-    ref = planner.log_lambda(terms.robot, terms.peds)
+    # training scores the planner's objective: beta log Lambda
+    ref = planner.config.interaction_weight * planner.log_lambda(terms.robot, terms.peds)
     v = terms.valid.unsqueeze(-2).unsqueeze(-1)
     assert torch.allclose(terms.log_lambda * v, ref * v, atol=1e-12)
-
-
-@pytest.mark.parametrize("method", ["exact", "table"])
-def test_pruned_log_lambda_equals_planner(method):
-    torch.manual_seed(3)
-    cfg = SIGPConfig(dtype="float64", pointwise_method=method, max_speed=2.0)
-    planner = SIGPPlanner(cfg, proposer=LearnedProposer(5).double())
-    hist = torch.randn(2, 6, 8, 2, dtype=torch.float64).cumsum(-2) * 0.3
-    mask = torch.ones(2, 6, 8, dtype=torch.bool)
-    mask[0, 2, :4] = False
-    robot = planner.robot_bases(torch.stack((torch.zeros(2, 2), torch.tensor([[0.4, 0.0]] * 2)), 1).double(),
-                                torch.tensor([[5.0, 0.5], [4.0, -1.0]], dtype=torch.float64))
-    peds = planner.pedestrian_bases(hist, mask)
-    ref = planner.log_lambda(robot, peds)
-    got = log_lambda_pruned(planner, robot, peds)
-    assert (ref != 0).any()
-    assert torch.allclose(got, ref, atol=1e-12, rtol=0)
 
 
 def test_gradients_reach_every_learnable_parameter():

@@ -91,7 +91,7 @@ def check_plan(out, cfg, n):
         assert torch.isfinite(getattr(out, name)).all(), name
     assert out.velocity.shape == (2,) and out.robot_mean.shape == (cfg.horizon, 2)
     assert float(out.velocity.norm()) <= cfg.max_speed * (1 + 1e-6)
-    assert 0 <= int(out.robot_basis) < cfg.num_robot_bases
+    assert 0 <= int(out.robot_basis) < cfg.num_robot_bases + cfg.num_fallback_bases
     assert out.ped_bases.shape == (n,)
     assert ((out.ped_bases >= -1) & (out.ped_bases < cfg.num_ped_bases)).all()
 
@@ -129,7 +129,7 @@ def test_full_selection_matches_enumeration_of_the_planners_own_terms(rng):
     # log w_l + sum_i [log w_{k_i} + beta log Lambda_{l k_i}] + beta log Lambda_{k_0 k_1}.
     cfg = SIGPConfig(dtype="float64", selection="full", robot_laterals=(-1.0, 0.0, 1.0),
                      robot_speeds=(0.5, 1.0), robot_flex_scales=(0.5,), ped_intents=((1.0, 0.0), (1.0, 0.5)),
-                     ped_flex_scales=(0.3, 1.0))
+                     ped_flex_scales=(0.3, 1.0), safety_horizon=0.0)  # the constraint: test_feasibility.py
     planner = SIGPPlanner(cfg)
     rh, rg, ph = random_scene(rng, 2)
     ph[1] = np.array(rh[-1]) + 0.5 + (ph[1] - ph[1, -1])  # a pedestrian right next to the robot

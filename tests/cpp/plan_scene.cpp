@@ -117,12 +117,15 @@ int main(int argc, char** argv) {
     const int64_t robot_basis = el.at(2).toTensor().item<int64_t>();
     const auto ped_bases = el.at(3).toTensor();
     const double score = el.at(4).toTensor().item<double>();
+    const bool feasible = el.at(5).toTensor().item<bool>();
+    const double risk = el.at(6).toTensor().item<double>();
 
     std::printf("velocity %.9g %.9g\n", velocity[0].item<double>(), velocity[1].item<double>());
     std::printf("robot_basis %lld\n", static_cast<long long>(robot_basis));
     std::printf("ped_bases");
     for (int64_t i = 0; i < ped_bases.size(0); ++i) std::printf(" %lld", static_cast<long long>(ped_bases[i].item<int64_t>()));
     std::printf("\nscore %.9g\n", score);
+    std::printf("feasible %d risk %.9g\n", feasible ? 1 : 0, risk);
     std::printf("horizon %lld dt %.9g\n", static_cast<long long>(planner.attr("horizon").toInt()),
                 planner.attr("dt").toDouble());
   } catch (const std::exception& e) {

@@ -1,0 +1,394 @@
+"""The planning core: pure, scriptable functions from checked tensors to the plan.
+
+Every path runs these and nothing else: ``SIGPPlanner.plan`` / ``soft_plan``
+(eager, differentiable), the TorchScript and ``torch.export`` modules of
+``export.py`` (which hold a ``PlannerParams`` as buffers) and the training
+terms of ``learn.py``. Inputs have one leading batch dim ``B`` and are the
+output of ``validate.check_tensors`` (masked entries zeroed).
+
+Data flow (one call each, the proposer called in between by the owner of the
+proposer module, since TorchScript cannot pass a module to a function)::
+
+    ph, pm, valid, current, endpoint = pedestrian_inputs(p, s, ph, pm)
+    goals, log_prior = proposer(ph, pm, current, endpoint)
+    terms = joint_terms(p, s, rh, rg, ph, pm, valid, goals, log_prior, True, True)
+    vel, mean, var, l, k, score, log_z, feasible, risk = select_plan(s, rh, terms, generator)
+
+``PlannerParams`` holds every learned or tabulated tensor (differentiable when
+built by ``SIGPPlanner.params()``); ``PlanSettings`` every scalar of the
+configuration (``settings_from_config``).
+"""
+from typing import NamedTuple, Optional, Tuple
+
+import torch
+
+from .bases import Bases, constant_velocity_estimate_hyper, evasive_bases_hyper, pedestrian_bases_hyper, \
+    robot_bases_hyper
+from .overlap import _per_step, _reach_for, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps
+from .numerics import eps, safe_norm
+from .select import argmax_star, joint_score, logsumexp_star, select_sampled
+
+
+class PlannerParams(NamedTuple):
+    """The tensors of a planner.
+
+    robot_hyper, ped_hyper ``(4,)`` (``TimeKernel.hyper()``); robot_flex
+    ``(S_r,)``, ped_flex ``(S,)`` flexibility scales and their log-priors
+    ``robot_log_flex_prior (S_r,)``, ``ped_log_flex_prior (S,)``;
+    robot_speeds ``(P,)``, robot_laterals ``(Q,)``; evasive ``(E, 3)`` rows
+    ``(forward m, left m, time s)`` of the fallback moves; table: the
+    non-collision table (``overlap.noncollision_table``; any tensor when the
+    method is ``"exact"``).
+    """
+
+    robot_hyper: torch.Tensor
+    ped_hyper: torch.Tensor
+    robot_flex: torch.Tensor
+    ped_flex: torch.Tensor
+    robot_log_flex_prior: torch.Tensor
+    ped_log_flex_prior: torch.Tensor
+    robot_speeds: torch.Tensor
+    robot_laterals: torch.Tensor
+    evasive: torch.Tensor
+    table: torch.Tensor
+
+
+class PlanSettings(NamedTuple):
+    """The scalars of ``SIGPConfig`` the core reads (``settings_from_config``).
+
+    ``safety_steps``: planner steps covered by the chance constraint (0: off);
+    ``traceable``: no Python branch on tensor values (for ``torch.export``).
+    """
+
+    dt: float
+    horizon: int
+    history: int
+    robot_history: int
+    max_speed: float
+    ped_goal_noise: float
+    robot_goal_noise: float
+    robot_via_noise: float
+    robot_progress_weight: float
+    contact_distance: float
+    ped_contact_distance: float
+    overlap: str
+    pointwise_method: str
+    overlap_substeps: int
+    interaction_weight: float
+    selection: str
+    num_samples: int
+    seed: int
+    safety_steps: int
+    max_collision_prob: float
+    risk_weights: str
+    traceable: bool
+
+
+class CoreTerms(NamedTuple):
+    """The scored terms of the star joint mixture of ``B`` scenes.
+
+    robot: ``Bases`` ``(B, L + E, ...)`` (the first ``num_regular = L`` are the
+    regular bases, the rest the evasive fallbacks, ``E = 0`` in training);
+    peds: ``Bases`` ``(B, n, K, ...)``; log_lambda ``(B, L + E, n, K)`` =
+    ``beta log Lambda``; contact ``(B, L + E, n, K, H)``: per-step contact
+    probabilities over the safety window (``H = 0`` when it is off); valid
+    ``(B, n)``: pedestrians with bases.
+    """
+
+    robot: Bases
+    peds: Bases
+    log_lambda: torch.Tensor
+    contact: torch.Tensor
+    valid: torch.Tensor
+    num_regular: int
+
+
+def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
+    """``PlanSettings`` of a ``SIGPConfig`` (plain Python, not scripted)."""
+    steps = int(round(float(cfg.safety_horizon) / float(cfg.dt) + 1e-9))
+    return PlanSettings(float(cfg.dt), int(cfg.horizon), int(cfg.history), int(cfg.robot_history),
+                        float(cfg.max_speed), float(cfg.ped_goal_noise), float(cfg.robot_goal_noise),
+                        float(cfg.robot_via_noise), float(cfg.robot_progress_weight), float(cfg.contact_distance),
+                        float(2.0 * cfg.ped_radius), str(cfg.overlap), str(cfg.pointwise_method),
+                        int(cfg.overlap_substeps), float(cfg.interaction_weight), str(cfg.selection),
+                        int(cfg.num_samples), int(cfg.seed), min(steps, int(cfg.horizon)),
+                        float(cfg.max_collision_prob), str(cfg.risk_weights), bool(traceable))
+
+
+# ----------------------------------------------------------------- bases
+def pedestrian_inputs(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: torch.Tensor
+                      ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The last ``history`` steps of ``ph (B, n, m, 2)``, ``pm (B, n, m)``, the
+    observed pedestrians ``valid (B, n)`` and the constant-velocity position now
+    and at the horizon ``(B, n, 2)`` each (the proposer's inputs)."""
+    m = min(s.history, ph.shape[-2])
+    ph = ph[..., ph.shape[-2] - m:, :]
+    pm = pm[..., pm.shape[-1] - m:]
+    valid = pm.any(-1)  # shape: (B, n)
+    current, endpoint = constant_velocity_estimate_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, s.traceable)
+    return ph, pm, valid, current, endpoint
+
+
+def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor,
+                    with_evasive: bool) -> Bases:
+    """Regular robot bases ``(B, L, ...)`` then, ``with_evasive``, the evasive ones ``(B, E, ...)``."""
+    m_r = min(s.robot_history, rh.shape[-2])
+    rh = rh[..., rh.shape[-2] - m_r:, :]
+    robot = robot_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.max_speed, p.robot_speeds,
+                              p.robot_laterals, s.robot_goal_noise, s.robot_via_noise, p.robot_flex,
+                              p.robot_log_flex_prior, s.robot_progress_weight, s.traceable)
+    if not with_evasive or p.evasive.shape[0] == 0:
+        return robot
+    ev = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise,
+                             p.robot_flex, p.robot_log_flex_prior, s.traceable)
+    return Bases(torch.cat((robot.mean, ev.mean), -3), torch.cat((robot.cov, ev.cov), -3),
+                 torch.cat((robot.var, ev.var), -2), torch.cat((robot.log_w, ev.log_w), -1),
+                 torch.cat((robot.intent_loglik, ev.intent_loglik), -1))
+
+
+# --------------------------------------------------------------- overlap
+def _pointwise_sparse(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
+                      steps: int) -> torch.Tensor:
+    """Per-step ``log(1 - P_tau)`` ``(B, L, n, K, T')`` of the first ``steps``
+    refined steps (``T'``), sparse: gaps once per pair of *intentions* (the
+    flexibility scales share a mean), pairs beyond reach even with the largest
+    variances of both culled before any further work (their values are
+    exactly 0), the rest expanded over the flexibility scales."""
+    s_r = p.robot_flex.shape[0]
+    s_p = p.ped_flex.shape[0]
+    bsz = robot.mean.shape[0]
+    l_all = robot.mean.shape[1]
+    n = peds.mean.shape[1]
+    k_all = peds.mean.shape[2]
+    li = l_all // s_r
+    ii = k_all // s_p
+    r_mean, r_var = refine_steps(robot.mean, robot.var, s.overlap_substeps)
+    p_mean, p_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
+    t = min(steps, r_mean.shape[-2])
+    rho = s.contact_distance
+    reach = _reach_for(s.pointwise_method)
+    rm = r_mean[..., :t, :].reshape(bsz, li, s_r, t, 2)[:, :, 0]  # shape: (B, Li, T', 2)
+    pmn = p_mean[..., :t, :].reshape(bsz, n, ii, s_p, t, 2)[:, :, :, 0]  # shape: (B, n, I, T', 2)
+    rv = r_var[..., :t].reshape(bsz, li, s_r, t)  # shape: (B, Li, Sr, T')
+    pv = p_var[..., :t].reshape(bsz, n, ii, s_p, t)  # shape: (B, n, I, S, T')
+    # culling on detached values (a bool mask has no gradient anyway)
+    gap0 = safe_norm(rm.detach().unsqueeze(2).unsqueeze(2) - pmn.detach().unsqueeze(1))  # shape: (B, Li, n, I, T')
+    sd_max = torch.sqrt((rv.detach().amax(2).unsqueeze(2).unsqueeze(2) + pv.detach().amax(3).unsqueeze(1))
+                        .clamp_min(eps(rv.dtype)))
+    near = ((gap0 - rho) / sd_max < reach).any(-1) & valid.unsqueeze(1).unsqueeze(-1)  # shape: (B, Li, n, I)
+    flat = near.reshape(-1)
+    idx = torch.nonzero(flat).squeeze(-1)  # shape: (P,)
+    i_i = idx % ii
+    rest = idx // ii
+    n_i = rest % n
+    rest = rest // n
+    l_i = rest % li
+    b_i = rest // li
+    r_sel = rm.reshape(bsz * li, t, 2).index_select(0, b_i * li + l_i)  # shape: (P, T', 2)
+    p_sel = pmn.reshape(bsz * n * ii, t, 2).index_select(0, (b_i * n + n_i) * ii + i_i)
+    g = safe_norm(r_sel - p_sel)  # shape: (P, T')
+    var = rv.reshape(bsz * li, s_r, t).index_select(0, b_i * li + l_i).unsqueeze(-2) \
+        + pv.reshape(bsz * n * ii, s_p, t).index_select(0, (b_i * n + n_i) * ii + i_i).unsqueeze(-3)
+    inv = 1.0 / torch.sqrt(var.clamp_min(eps(var.dtype)))  # shape: (P, Sr, S, T')
+    a = g.unsqueeze(-2).unsqueeze(-2) * inv
+    table: Optional[torch.Tensor] = None
+    if s.pointwise_method == "table":
+        table = p.table
+    vals = _per_step(a.reshape(-1, t), (inv * rho).reshape(-1, t), s.pointwise_method, table)
+    vals = vals.reshape(-1, s_r, s_p, t)
+    out = torch.zeros([bsz * li * n * ii, s_r, s_p, t], dtype=vals.dtype, device=vals.device)
+    out = out.index_copy(0, idx, vals)
+    out = out.reshape(bsz, li, n, ii, s_r, s_p, t).permute(0, 1, 4, 2, 3, 5, 6)
+    return out.reshape(bsz, l_all, n, k_all, t)
+
+
+def _pair_means(robot: Bases, peds: Bases) -> Tuple[torch.Tensor, torch.Tensor]:
+    return robot.mean.unsqueeze(2).unsqueeze(2), peds.mean.unsqueeze(1)  # (B, L, 1, 1, T, 2), (B, 1, n, K, T, 2)
+
+
+def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
+                        risk_steps: int) -> Tuple[torch.Tensor, torch.Tensor]:
+    """``log Lambda`` ``(B, L, n, K)`` of every robot and pedestrian basis (0 for
+    pedestrians not ``valid``) and the per-step contact probabilities of the
+    first ``risk_steps`` steps ``(B, L, n, K, H)`` (``H = (risk_steps - 1)
+    substeps + 1``, or 0; for overlap modes other than ``"pointwise"`` computed
+    by the pointwise method, which the others do not have per step)."""
+    h = 0 if risk_steps <= 0 else (risk_steps - 1) * s.overlap_substeps + 1
+    if s.overlap == "pointwise":
+        per = _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps)
+        contact = -torch.expm1(per[..., :h])
+        return per.sum(-1), contact
+    vmask = valid.unsqueeze(1).unsqueeze(-1).to(robot.mean.dtype)  # shape: (B, 1, n, 1)
+    rm, pmn = _pair_means(robot, peds)
+    if s.overlap == "paper-joint":
+        lam = log_overlap_paper_joint(rm, robot.cov.unsqueeze(2).unsqueeze(2), pmn, peds.cov.unsqueeze(1),
+                                      s.traceable)
+    elif s.overlap == "small-radius":
+        r_mean, r_var = refine_steps(robot.mean, robot.var, s.overlap_substeps)
+        p_mean, p_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
+        gap = safe_norm(r_mean.unsqueeze(2).unsqueeze(2) - p_mean.unsqueeze(1))
+        var = r_var.unsqueeze(2).unsqueeze(2) + p_var.unsqueeze(1)
+        lam = log_noncollision_small_radius(gap, var, s.contact_distance).sum(-1)
+    else:
+        raise ValueError("unknown overlap mode '" + s.overlap + "'")
+    if h > 0:
+        contact = -torch.expm1(_pointwise_sparse(p, s, robot, peds, valid, h))
+    else:
+        contact = torch.zeros(list(lam.shape) + [0], dtype=lam.dtype, device=lam.device)
+    return lam * vmask, contact
+
+
+def crowd_crowd_overlap(p: PlannerParams, s: PlanSettings, peds: Bases) -> torch.Tensor:
+    """Pedestrian-pedestrian ``log Lambda`` ``(B, n, K, n, K)`` (symmetric, dense;
+    for the ``"full"`` selection)."""
+    if s.overlap == "paper-joint":
+        return log_overlap_paper_joint(peds.mean.unsqueeze(-3).unsqueeze(-3), peds.cov.unsqueeze(-3).unsqueeze(-3),
+                                       peds.mean.unsqueeze(-5).unsqueeze(-5), peds.cov.unsqueeze(-5).unsqueeze(-5),
+                                       s.traceable)
+    f_mean, f_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
+    gap = safe_norm(f_mean.unsqueeze(-3).unsqueeze(-3) - f_mean.unsqueeze(-5).unsqueeze(-5))
+    var = f_var.unsqueeze(-2).unsqueeze(-2) + f_var.unsqueeze(-4).unsqueeze(-4)
+    rho = s.ped_contact_distance
+    if s.overlap == "small-radius":
+        return log_noncollision_small_radius(gap, var, rho).sum(-1)
+    inv = 1.0 / torch.sqrt(var.clamp_min(eps(var.dtype)))
+    table: Optional[torch.Tensor] = None
+    if s.pointwise_method == "table":
+        table = p.table
+    return _per_step(gap * inv, inv * rho, s.pointwise_method, table).sum(-1)
+
+
+def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor,
+                pm: torch.Tensor, valid: torch.Tensor, goals: torch.Tensor, log_prior: torch.Tensor,
+                with_evasive: bool, interaction: bool) -> CoreTerms:
+    """Robot bases, pedestrian bases (from the proposer's ``goals (B, n, I, 2)``
+    and ``log_prior (B, n, I)``), ``beta log Lambda`` and the contact
+    probabilities of the safety window; ``interaction=False`` gives zeros."""
+    robot = robot_bases_all(p, s, rh, rg, with_evasive)
+    peds = pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
+                                  p.ped_log_flex_prior, log_prior, s.traceable)
+    num_regular = p.robot_speeds.shape[0] * p.robot_laterals.shape[0] * p.robot_flex.shape[0]
+    if interaction:
+        lam, contact = robot_crowd_overlap(p, s, robot, peds, valid, s.safety_steps)
+        lam = s.interaction_weight * lam
+    else:
+        shape = [robot.mean.shape[0], robot.mean.shape[1], peds.mean.shape[1], peds.mean.shape[2]]
+        lam = torch.zeros(shape, dtype=robot.mean.dtype, device=robot.mean.device)
+        contact = torch.zeros(shape + [0], dtype=robot.mean.dtype, device=robot.mean.device)
+    return CoreTerms(robot, peds, lam, contact, valid, num_regular)
+
+
+# -------------------------------------------------------------- selection
+def contact_risk(s: PlanSettings, terms: CoreTerms) -> torch.Tensor:
+    """Worst near-term probability of contact with anybody ``(B, L + E)``:
+    ``max_tau 1 - prod_i (1 - sum_k w_ik P_lik(tau))``, with ``w`` the prior
+    weights (``risk_weights="prior"``) or the weights conditioned on the robot
+    basis (``"conditional"``: ``w_ik Lambda_lik^beta / sum_k'``)."""
+    c = terms.contact
+    if c.shape[-1] == 0:
+        return torch.zeros(c.shape[:2], dtype=c.dtype, device=c.device)
+    if s.risk_weights == "conditional":
+        t = terms.peds.log_w.unsqueeze(1) + terms.log_lambda  # shape: (B, L, n, K)
+        w = torch.softmax(t, -1)
+    else:
+        w = torch.exp(terms.peds.log_w).unsqueeze(1)  # shape: (B, 1, n, K)
+    per_ped = (w.unsqueeze(-1) * c).sum(-2).clamp(0.0, 1.0)  # shape: (B, L, n, H)
+    per_ped = per_ped * terms.valid.unsqueeze(1).unsqueeze(-1).to(c.dtype)
+    log_free = torch.log1p(-per_ped.clamp_max(1.0 - eps(c.dtype) ** 0.5)).sum(-2)  # shape: (B, L, H)
+    return (-torch.expm1(log_free)).amax(-1)
+
+
+def allowed_bases(s: PlanSettings, terms: CoreTerms, per_robot: torch.Tensor
+                  ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Which robot bases the argmax may take ``(B, L + E)``, whether a regular
+    basis is feasible ``(B,)`` and each basis's risk ``(B, L + E)``.
+
+    Feasible: a regular basis whose risk is at most ``max_collision_prob``.
+    If one is, the allowed set is the feasible regular bases (evasive bases
+    are never taken then). If none is, it is the single minimum-risk basis of
+    all (evasive ones included), ties (within 1e-3) broken by ``per_robot``.
+    """
+    risk = contact_risk(s, terms)
+    total = risk.shape[-1]
+    regular = torch.arange(total, device=risk.device) < terms.num_regular  # shape: (L + E,)
+    if s.safety_steps <= 0:
+        feas = regular.unsqueeze(0).expand(risk.shape)
+    else:
+        feas = (risk <= s.max_collision_prob) & regular
+    any_feas = feas.any(-1)  # shape: (B,)
+    low = torch.full_like(per_robot, -1e30)
+    near_min = risk <= risk.amin(-1, keepdim=True) + 1e-3
+    fallback = torch.where(near_min, per_robot, low).argmax(-1)  # shape: (B,)
+    one_hot = torch.arange(total, device=risk.device).unsqueeze(0) == fallback.unsqueeze(-1)
+    allowed = torch.where(any_feas.unsqueeze(-1), feas, one_hot)
+    return allowed, any_feas, risk
+
+
+def velocity_of(s: PlanSettings, rh: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+    """First-step velocity of means ``(B, ..., T, 2)`` from ``rh (B, m_r, 2)``,
+    scaled down to ``max_speed``: ``(B, ..., 2)``."""
+    cur = rh[:, -1]
+    for _ in range(mean.dim() - 3):
+        cur = cur.unsqueeze(1)
+    vel = (mean[..., 0, :] - cur) / s.dt
+    speed = safe_norm(vel).unsqueeze(-1)
+    return vel * (s.max_speed / speed.clamp_min(s.max_speed))
+
+
+def select_plan(s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, generator: Optional[torch.Generator]
+                ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor,
+                           torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The plan of each scene by ``s.selection`` (``"star"`` or ``"sampled"``).
+
+    Returns velocity ``(B, 2)``, robot_mean ``(B, T, 2)``, robot_var ``(B, T)``,
+    robot_basis ``(B,)``, ped_bases ``(B, n)``, score ``(B,)`` (``log alpha``
+    of the chosen joint basis), log_normaliser ``(B,)`` (of the regular
+    bases' star mixture), feasible ``(B,)`` bool and the chosen basis's worst
+    near-term contact probability ``(B,)``.
+    """
+    robot = terms.robot
+    lw = robot.log_w
+    best, _ = (terms.peds.log_w.unsqueeze(1) + terms.log_lambda).max(-1)  # shape: (B, L + E, n)
+    best = torch.where(terms.valid.unsqueeze(1), best, torch.zeros_like(best))
+    per_robot = lw + best.sum(-1)
+    allowed, feasible, risk = allowed_bases(s, terms, per_robot)
+    masked_w = torch.where(allowed, lw, torch.full_like(lw, -1e30))
+    if s.selection == "sampled":
+        l_idx, k_idx, _ = select_sampled(masked_w, terms.peds.log_w, terms.log_lambda, s.num_samples, generator,
+                                         terms.valid)
+        score = joint_score(lw, terms.peds.log_w, terms.log_lambda, l_idx.unsqueeze(-1), k_idx.unsqueeze(-2),
+                            terms.valid).squeeze(-1)
+    elif s.selection == "star":
+        l_idx, k_idx, score = argmax_star(masked_w, terms.peds.log_w, terms.log_lambda, terms.valid)
+    else:
+        raise ValueError("selection '" + s.selection + "' is not in the core (supported: 'star', 'sampled')")
+    nreg = terms.num_regular
+    log_z, _ = logsumexp_star(lw[:, :nreg], terms.peds.log_w, terms.log_lambda[:, :nreg], terms.valid)
+    ar = torch.arange(rh.shape[0], device=rh.device)
+    mean = robot.mean[ar, l_idx]  # shape: (B, T, 2)
+    var = robot.var[ar, l_idx]  # shape: (B, T)
+    vel = velocity_of(s, rh, mean)
+    return vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk[ar, l_idx]
+
+
+def soft_select(s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, temperature: float
+                ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The differentiable plan: velocity ``(B, 2)`` expected under the tempered
+    star posterior over the allowed robot bases,
+    ``p_T(l) ~ exp(log w_l / T + sum_i logsumexp_k((log w_ik + log Lambda_lik) / T))``
+    (the joint mixture raised to ``1 / T``, pedestrians summed out: ``T = 1`` is
+    the star posterior, ``T -> 0`` puts all mass on ``select_plan``'s basis),
+    its log-normaliser ``(B,)`` and ``log p_T (B, L + E)``."""
+    inv_t = 1.0 / temperature
+    t = (terms.peds.log_w.unsqueeze(1) + terms.log_lambda) * inv_t  # shape: (B, L + E, n, K)
+    per_ped = torch.logsumexp(t, -1)
+    per_ped = torch.where(terms.valid.unsqueeze(1), per_ped, torch.zeros_like(per_ped))
+    logits = terms.robot.log_w * inv_t + per_ped.sum(-1)  # shape: (B, L + E)
+    best, _ = (terms.peds.log_w.unsqueeze(1) + terms.log_lambda).max(-1)
+    best = torch.where(terms.valid.unsqueeze(1), best, torch.zeros_like(best))
+    allowed, _, _ = allowed_bases(s, terms, (terms.robot.log_w + best.sum(-1)).detach())
+    logits = torch.where(allowed, logits, torch.full_like(logits, -1e30))
+    log_norm = torch.logsumexp(logits, -1)
+    log_p = logits - log_norm.unsqueeze(-1)
+    vel = velocity_of(s, rh, terms.robot.mean)  # shape: (B, L + E, 2)
+    return (torch.exp(log_p).unsqueeze(-1) * vel).sum(-2), log_norm, log_p
