@@ -72,10 +72,12 @@ def _attempt_jitter(base: float, attempt: int) -> float:
 
 
 def safe_norm(x: torch.Tensor, dim: int = -1) -> torch.Tensor:
-    """Euclidean norm along ``dim`` with a finite gradient at zero."""
+    """Euclidean norm along ``dim``, exact, with a finite (zero) gradient at zero
+    (the ``sqrt`` branch is masked where the squared norm is 0)."""
     sq = (x * x).sum(dim)
-    e = eps(x.dtype)
-    return torch.sqrt(sq + e) - (e ** 0.5)
+    pos = sq > 0.0
+    root = torch.sqrt(torch.where(pos, sq, torch.ones_like(sq)))
+    return torch.where(pos, root, torch.zeros_like(sq))
 
 
 def tiny(dtype: torch.dtype) -> float:

@@ -30,7 +30,7 @@ from typing import Dict, List, Optional, Tuple
 
 import torch
 
-from .numerics import LOG_PROB_FLOOR, cholesky_jitter, eps, tiny
+from .numerics import LOG_PROB_FLOOR, cholesky_jitter, eps, safe_norm, tiny
 
 #: Half-width, in standard deviations, of the Rice density window integrated;
 #: pairs farther apart than this (relative to their spread) are skipped.
@@ -278,8 +278,7 @@ def log_overlap_marginals(mean_a: torch.Tensor, var_a: torch.Tensor,
     Broadcasts the leading dims; returns ``(...)``. Modes ``"pointwise"`` and
     ``"small-radius"`` only (``"paper-joint"`` needs full covariances).
     """
-    diff = mean_a - mean_b  # shape: (..., T, 2)
-    gap = torch.sqrt((diff * diff).sum(-1))  # shape: (..., T)
+    gap = safe_norm(mean_a - mean_b)  # shape: (..., T); finite gradient where the means coincide
     var = var_a + var_b  # shape: (..., T)
     gap, var = torch.broadcast_tensors(gap, var)
     if mode == "pointwise":
