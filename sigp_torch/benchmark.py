@@ -114,8 +114,53 @@ def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int =
     prof_scene = random_scene(profile_n, cfg.history, cfg.dt, seed=7)
     return {"threads": threads, "config": cfg.to_dict(), "scenes_per_n": scenes, "rows": rows,
             "profile": {"n": profile_n, "stages_ms": stage_profile(star, prof_scene)},
+            "sparsity": sparsity_ratios(star, scenes=scenes),
             "export_latency": export_latency(star, n=profile_n),
             "torch": torch.__version__}
+
+
+def sparsity_ratios(planner: SIGPPlanner, n: int = 14, n_large: int = 100, scenes: int = 5,
+                    repeats: int = 20) -> Dict:
+    """Plan time against the dense work it avoids, measured in one run, one thread.
+
+    ``plan_over_dense_pass``: median ``plan`` time at ``n`` over the median time
+    of ONE dense pass of squared distances over its ``L x n x K x T`` step
+    pairs (what any method that looks at every pair pays at least);
+    ``large_over_small``: median plan time at ``n_large`` over that at ``n``,
+    with the crowd's area grown with ``n`` (constant density: the scene radius
+    scales with ``sqrt(n)``).
+    """
+    cfg = planner.config
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        def scene_set(size: int):
+            radius = 5.0 * (size / n) ** 0.5
+            return [random_scene(size, cfg.history, cfg.dt, seed=31_000 + 97 * size + s, radius=radius)
+                    for s in range(scenes)]
+
+        reps = max(3, repeats // scenes)
+        plan_ms = {}
+        with torch.no_grad():
+            for size in (n, n_large):
+                ts: List[float] = []
+                for sc in scene_set(size):
+                    ts += _times(lambda: planner.plan(*sc), reps, warmup=1)
+                plan_ms[size] = 1e3 * statistics.median(ts)
+            ts = []
+            for sc in scene_set(n):
+                rh, rg, ph, pm = check_scene(*sc, cfg.torch_dtype)[:4]
+                rb = planner.robot_bases(rh, rg, with_evasive=True)
+                pb = planner.pedestrian_bases(ph, pm)
+                rm = rb.mean.unsqueeze(2).unsqueeze(2)  # shape: (1, L, 1, 1, T, 2)
+                pmn = pb.mean.unsqueeze(1)  # shape: (1, 1, n, K, T, 2)
+                ts += _times(lambda: ((rm - pmn) ** 2).sum(-1), reps * 4, warmup=2)
+            dense_ms = 1e3 * statistics.median(ts)
+    finally:
+        torch.set_num_threads(old_threads)
+    return {"n": n, "n_large": n_large, "plan_ms": plan_ms[n], "dense_pass_ms": dense_ms,
+            "plan_over_dense_pass": plan_ms[n] / dense_ms, "plan_large_ms": plan_ms[n_large],
+            "large_over_small": plan_ms[n_large] / plan_ms[n]}
 
 
 def markdown(result: Dict) -> str:
@@ -133,6 +178,12 @@ def markdown(result: Dict) -> str:
     lines.append("")
     lines.append(f"Stage profile at n={prof['n']} (median ms): " + ", ".join(
         f"{k} {v:.2f}" for k, v in prof["stages_ms"].items()))
+    sp = result.get("sparsity")
+    if sp:
+        lines.append(f"Sparsity (one thread, one run): plan at n={sp['n']} {sp['plan_ms']:.2f} ms = "
+                     f"{sp['plan_over_dense_pass']:.1f}x one dense squared-distance pass over its step pairs "
+                     f"({sp['dense_pass_ms']:.2f} ms); n={sp['n_large']} at constant density {sp['plan_large_ms']:.2f} ms "
+                     f"= {sp['large_over_small']:.1f}x n={sp['n']}")
     lat = result.get("export_latency")
     if lat:
         parts = [f"{k[:-3]} {v:.2f}" for k, v in lat.items() if k.endswith("_ms") and v is not None]

@@ -195,8 +195,12 @@ def _per_step(a: torch.Tensor, b: torch.Tensor, method: str, table: Optional[tor
     elif method == "table":
         if table is None:
             raise ValueError("method='table' needs the interpolation table")
-        vals = torch.where(b > _table_b_max(), log_noncollision_asymptotic(a, b),
-                           log_noncollision_table(a, b, table))
+        # the asymptotic form only where the table ends (b > 36, rare): gathered, not evaluated everywhere
+        flat = log_noncollision_table(a, b, table).reshape(-1)
+        edge = torch.nonzero((b > _table_b_max()).reshape(-1)).squeeze(-1)
+        a_e = a.reshape(-1).index_select(0, edge)
+        b_e = b.reshape(-1).index_select(0, edge)
+        vals = flat.index_copy(0, edge, log_noncollision_asymptotic(a_e, b_e)).reshape(a.shape)
     else:
         raise ValueError("unknown pointwise method '" + method + "' (valid: 'exact', 'table')")
     return torch.where((a - b) < _reach_for(method), vals, torch.zeros_like(vals))
