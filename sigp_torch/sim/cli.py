@@ -218,6 +218,10 @@ def add_subcommands(subparsers) -> None:
     _add_run_args(demo, demo=True)
     demo.set_defaults(func=cmd_demo)
 
+    from .tune import add_subcommand as add_tune
+
+    add_tune(subparsers)
+
 
 def _run(
     *,
