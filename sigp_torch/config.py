@@ -95,7 +95,7 @@ class SIGPConfig:
     overlap_substeps: int = 1
     interaction_weight: float = 2.0
     safety_horizon: float = 1.2
-    max_collision_prob: float = 0.1
+    max_collision_prob: float = 0.05
     risk_weights: str = "prior"
     evasive_moves: Tuple[Tuple[float, float, float], ...] = (
         (0.0, 0.0, 0.8), (-0.6, 0.0, 1.2), (0.0, 0.5, 0.8), (0.0, -0.5, 0.8), (0.0, 1.0, 1.2), (0.0, -1.0, 1.2),

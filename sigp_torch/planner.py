@@ -3,7 +3,7 @@ import copy
 import dataclasses
 import time
 from dataclasses import dataclass
-from typing import List, Optional, Tuple
+from typing import Optional, Tuple
 
 import torch
 from torch import nn

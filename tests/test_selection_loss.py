@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from sigp_torch import HeuristicProposer, SIGPPlanner
-from sigp_torch.learn import (JointNLL, LearnedProposer, anchor_displacement, anchor_regression, expected_displacement,
-                              _fan_offsets)
+from sigp_torch.learn import JointNLL, LearnedProposer, anchor_displacement, anchor_regression, expected_displacement
+from sigp_torch.proposer import _fan_offsets
 
 from test_learn import tiny_config, tiny_planner, tiny_window
 
