@@ -199,6 +199,20 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     return expand_flexibility(mean, cov, loglik, flex, log_flex_prior)
 
 
+def goal_frame(history: torch.Tensor, goal: torch.Tensor
+               ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The robot's position now ``(..., 2)``, its distance to the goal ``(...)``,
+    the unit vector to the goal and its left normal ``(..., 2)`` each (zeros at
+    the goal). Finite gradients everywhere (``safe_norm``)."""
+    cur = history[..., -1, :]
+    to_goal = goal - cur
+    dist = safe_norm(to_goal)
+    unit = to_goal / dist.clamp_min(eps(history.dtype) ** 0.5).unsqueeze(-1)
+    unit = torch.where((dist > 1e-6).unsqueeze(-1), unit, torch.zeros_like(unit))
+    perp = torch.stack((-unit[..., 1], unit[..., 0]), -1)
+    return cur, dist, unit, perp
+
+
 def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
                       max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
                       via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
@@ -221,15 +235,10 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
-    cur = history[..., -1, :]  # shape: (..., 2)
+    cur, dist, unit, perp = goal_frame(history, goal)
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
     t_now = t_hist[-1]
-    to_goal = goal - cur
-    dist = safe_norm(to_goal)  # shape: (...)
-    unit = to_goal / dist.clamp_min(eps(dtype) ** 0.5).unsqueeze(-1)
-    unit = torch.where((dist > 1e-6).unsqueeze(-1), unit, torch.zeros_like(unit))
-    perp = torch.stack((-unit[..., 1], unit[..., 0]), -1)
     n_p = speeds.shape[0]
     n_q = laterals.shape[0]
     v = speeds.to(dtype) * max_speed  # shape: (P,)
@@ -287,13 +296,9 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
-    cur = history[..., -1, :]  # shape: (..., 2)
+    cur, _, unit, perp = goal_frame(history, goal)
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
-    to_goal = goal - cur
-    dist = torch.sqrt((to_goal * to_goal).sum(-1) + eps(dtype))  # shape: (...)
-    unit = torch.where((dist > 1e-6).unsqueeze(-1), to_goal / dist.unsqueeze(-1), torch.zeros_like(to_goal))
-    perp = torch.stack((-unit[..., 1], unit[..., 0]), -1)
     mv = moves.to(dtype)
     n_e = mv.shape[0]
     offset = unit.unsqueeze(-2) * mv[:, 0:1] + perp.unsqueeze(-2) * mv[:, 1:2]  # shape: (..., E, 2)
