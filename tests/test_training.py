@@ -45,7 +45,9 @@ def _cli(args):
 
 @pytest.mark.parametrize("name", ["tiny", "all", "eth", "hotel", "univ", "zara1", "zara2"])
 def test_configs_parse(name):
-    cli = _cli(["--config", str(CONFIGS / f"{name}.yaml")])
+    # a fold is the shared recipe (base.yaml) plus its own few keys
+    files = [name] if name == "tiny" else ["base", name]
+    cli = _cli([a for f in files for a in ("--config", str(CONFIGS / f"{f}.yaml"))])
     assert isinstance(cli.model.planner.proposer, LearnedProposer)
     assert cli.model.planner.proposer.num_intents == 20
     split = {"tiny": "zara1", "all": "all"}.get(name, name)

@@ -1,4 +1,4 @@
-"""Training of the sIGP priors with Lightning (``python -m training.cli fit --config configs/train/<x>.yaml``).
+"""Training of the sIGP priors with Lightning (``python -m training.cli fit --config configs/train/base.yaml --config configs/train/<fold>.yaml``).
 
 ``module.SIGPTrainingModule`` wraps a ``SIGPPlanner`` (whose learnable parts
 are the kernels, the flexibility scales and their log-priors, and the

@@ -1,4 +1,6 @@
-"""LightningCLI entry point: ``python -m training.cli fit --config configs/train/<x>.yaml``.
+"""LightningCLI entry point:
+``python -m training.cli fit --config configs/train/base.yaml --config configs/train/<fold>.yaml``
+(the shared recipe, then the fold's own keys; ``tiny.yaml`` stands alone).
 
 After ``fit`` the best checkpoint (lowest monitored value, ``val/loss`` in the
 shipped configs) is loaded and written
