@@ -80,7 +80,9 @@ def run_grid(scenarios: Sequence[str], grid: Dict[str, List[Any]], episodes: int
                      "nav_time": sum(times) / len(times) if times else None, "scenarios": per})
         if progress is not None:
             progress(f"{rows[-1]['overrides']}: success {rows[-1]['success']:.3f}, "
-                     f"collision {rows[-1]['collision']:.3f}")
+                     f"collision {rows[-1]['collision']:.3f}; " + "; ".join(
+                         f"{k} {v['success']:.3f}/{v['collision']:.3f}/{v['nav_time'] or float('nan'):.2f} s"
+                         for k, v in per.items()))
     return sorted(rows, key=rank_key)
 
 
