@@ -172,7 +172,8 @@ def _pointwise_sparse(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bas
     rv = r_var[..., :t].reshape(bsz, li, s_r, t)  # shape: (B, Li, Sr, T')
     pv = p_var[..., :t].reshape(bsz, n, ii, s_p, t)  # shape: (B, n, I, S, T')
     # culling on detached values (a bool mask has no gradient anyway)
-    gap0 = safe_norm(rm.detach().unsqueeze(2).unsqueeze(2) - pmn.detach().unsqueeze(1))  # shape: (B, Li, n, I, T')
+    d0 = rm.detach().unsqueeze(2).unsqueeze(2) - pmn.detach().unsqueeze(1)
+    gap0 = torch.sqrt((d0 * d0).sum(-1))  # shape: (B, Li, n, I, T')
     sd_max = torch.sqrt((rv.detach().amax(2).unsqueeze(2).unsqueeze(2) + pv.detach().amax(3).unsqueeze(1))
                         .clamp_min(eps(rv.dtype)))
     near = ((gap0 - rho) / sd_max < reach).any(-1) & valid.unsqueeze(1).unsqueeze(-1)  # shape: (B, Li, n, I)
@@ -194,7 +195,12 @@ def _pointwise_sparse(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bas
     table: Optional[torch.Tensor] = None
     if s.pointwise_method == "table":
         table = p.table
-    vals = _per_step(a.reshape(-1, t), (inv * rho).reshape(-1, t), s.pointwise_method, table)
+    # only the steps within reach are evaluated (the others are exactly 0)
+    a_f = a.reshape(-1)
+    b_f = (inv * rho).reshape(-1)
+    step = torch.nonzero((a_f - b_f) < reach).squeeze(-1)
+    vals = torch.zeros_like(a_f).index_copy(0, step, _per_step(a_f.index_select(0, step), b_f.index_select(0, step),
+                                                               s.pointwise_method, table))
     vals = vals.reshape(-1, s_r, s_p, t)
     out = torch.zeros([bsz * li * n * ii, s_r, s_p, t], dtype=vals.dtype, device=vals.device)
     out = out.index_copy(0, idx, vals)

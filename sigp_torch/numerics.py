@@ -72,12 +72,10 @@ def _attempt_jitter(base: float, attempt: int) -> float:
 
 
 def safe_norm(x: torch.Tensor, dim: int = -1) -> torch.Tensor:
-    """Euclidean norm along ``dim``, exact, with a finite (zero) gradient at zero
-    (the ``sqrt`` branch is masked where the squared norm is 0)."""
-    sq = (x * x).sum(dim)
-    pos = sq > 0.0
-    root = torch.sqrt(torch.where(pos, sq, torch.ones_like(sq)))
-    return torch.where(pos, root, torch.zeros_like(sq))
+    """Euclidean norm along ``dim`` with a finite (zero) gradient at zero: the
+    squared norm is floored at ``tiny(dtype)`` (a value change below 1e-19 m),
+    where the floor's zero gradient masks the square root's."""
+    return torch.sqrt((x * x).sum(dim).clamp_min(tiny(x.dtype)))
 
 
 def tiny(dtype: torch.dtype) -> float:
