@@ -155,15 +155,17 @@ def test_parse_recording(tmp_path):
     assert t1.frames[0] == 0 and t1.frames[-1] == 200 and t1.path_length() == pytest.approx(20.0)
 
 
+# The sim reads files with the project's loader (sigp_torch.data.load_recording),
+# so the messages are that loader's ("FILE, line N: ...").
 @pytest.mark.parametrize(
     "bad, what",
-    [("10\t1.0\t0.5", "4 whitespace-separated"), ("10\t1.0\tabc\t0.5", "not a number"),
-     ("10\t1.0\tnan\t0.5", "non-finite"), ("10.5\t1.0\t0.5\t0.5", "integers")],
+    [("10\t1.0\t0.5", "expected 4 columns"), ("10\t1.0\tabc\t0.5", "not a number"),
+     ("10\t1.0\tnan\t0.5", "not finite"), ("10.5\t1.0\t0.5\t0.5", "not an integer")],
 )
 def test_malformed_row_names_file_and_line(tmp_path, bad, what):
     p = tmp_path / "broken.txt"
     p.write_text("0\t1.0\t0.0\t0.0\n\n" + bad + "\n20\t1.0\t1.0\t0.0\n")
-    with pytest.raises(ValueError, match=rf"broken\.txt:3: .*{what}"):
+    with pytest.raises(ValueError, match=rf"broken\.txt, line 3: .*{what}"):
         replay.parse_recording(p)
 
 

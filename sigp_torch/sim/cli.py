@@ -77,15 +77,28 @@ def _fmt(v: Any, digits: int = 2, ci: bool = True) -> str:
 
 
 def format_table(summary: dict[str, dict[str, Any]]) -> str:
-    """Markdown table, one row per planner (95 % intervals in brackets)."""
+    """Markdown table, one row per planner (95 % intervals in brackets; ``-``
+    marks a metric without data, e.g. a path ratio outside replay).
+
+    Columns beyond the CrowdNav ones: ``unwinnable`` (episodes every planner
+    must lose, counted in the overall rates), success / collision over the
+    winnable episodes, the path length ratio to the replaced person's own path
+    (mean over successes) and the share of those above 1.25, and the shares of
+    episodes with a centre distance below 0.21 m and 0.3 m.
+    """
+    from .metrics import CONTACT_DISTS, PATH_RATIO_THRESHOLD, contact_key
+
+    ratio_key = f"path_ratio_over_{PATH_RATIO_THRESHOLD:g}"
     head = [
-        "planner", "episodes", "success", "collision", "timeout", "errors",
-        "nav time (s)", "min gap (m)", "discomfort", "path (m)", "freezing", "plan ms (median / p95)",
+        "planner", "episodes", "success", "collision", "timeout", "errors", "unwinnable",
+        "success (winnable)", "collision (winnable)", "nav time (s)", "min gap (m)", "discomfort",
+        "path (m)", "path ratio", f"ratio > {PATH_RATIO_THRESHOLD:g}",
+        *(f"contact < {d:g} m" for d in CONTACT_DISTS), "freezing", "plan ms (median / p95)",
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for p, s in summary.items():
         pm, p95 = s.get("plan_time_median", math.nan), s.get("plan_time_p95", math.nan)
-        plan = "-" if not math.isfinite(pm) else f"{pm * 1e3:.1f} / {p95 * 1e3:.1f}"
+        plan = "-" if pm is None or not math.isfinite(pm) else f"{pm * 1e3:.1f} / {p95 * 1e3:.1f}"
         row = [
             p,
             str(s["episodes"]),
@@ -93,10 +106,16 @@ def format_table(summary: dict[str, dict[str, Any]]) -> str:
             _fmt(s["collision"]),
             _fmt(s["timeout"]),
             str(s.get("error_count", 0)),
+            str(s.get("unwinnable_count", 0)),
+            _fmt(s.get("success_winnable")),
+            _fmt(s.get("collision_winnable")),
             _fmt(s["nav_time"]),
             _fmt(s["min_gap"]),
             _fmt(s["discomfort"]),
             _fmt(s["path_length"], ci=False),
+            _fmt(s.get("path_ratio")),
+            _fmt(s.get(ratio_key)),
+            *(_fmt(s.get(contact_key(d))) for d in CONTACT_DISTS),
             _fmt(s["freezing"]),
             plan,
         ]
@@ -127,19 +146,28 @@ def _clean(x: Any) -> Any:
 
 
 def results_json(scenario, results, summary, *, seed: int, visible: Optional[bool], elapsed: float) -> dict:
+    """JSON-safe results. Replay runs add ``human`` (the replaced people's
+    own walks: summary and per-episode metrics) beside ``planners``."""
     import dataclasses
 
-    return _clean(
-        {
-            "scenario": {"kind": scenario.kind, **dataclasses.asdict(scenario)},
-            "seed": seed,
-            "visible": scenario.visible if visible is None else visible,
-            "elapsed_s": elapsed,
-            "planners": {
-                p: {"summary": summary[p], "episodes": [r.summary() for r in rs]} for p, rs in results.items()
-            },
+    from .harness import HUMAN_ROW, human_results
+
+    out = {
+        "scenario": {"kind": scenario.kind, **dataclasses.asdict(scenario)},
+        "seed": seed,
+        "visible": scenario.visible if visible is None else visible,
+        "elapsed_s": elapsed,
+        "planners": {
+            p: {"summary": summary[p], "episodes": [r.summary() for r in rs]} for p, rs in results.items()
+        },
+    }
+    humans = human_results(results)
+    if humans and HUMAN_ROW in summary and HUMAN_ROW not in results:
+        out["human"] = {
+            "summary": summary[HUMAN_ROW],
+            "episodes": [{"index": i, **m.to_dict()} for i, m in humans],
         }
-    )
+    return _clean(out)
 
 
 # ----------------------------------------------------------------------------
@@ -190,7 +218,9 @@ def add_subcommands(subparsers) -> None:
         description="Run planners on the same seeded episodes of a scenario and print a metrics table.",
     )
     sim.add_argument("--scenario", default="circle_crossing",
-                     help=f"name ({', '.join(scenario_names())}) or a YAML path")
+                     help=f"name ({', '.join(scenario_names())}) or a YAML path; social_force_*: "
+                     "social force people (a visible robot repels them), crowdnav_pp: CrowdNav++'s "
+                     "20 goal-changing humans seen within 5 m")
     sim.add_argument("--planner", default="sigp",
                      help=f"comma-separated planners ({', '.join(planner_names())})")
     sim.add_argument("--episodes", type=int, default=10)
@@ -202,7 +232,8 @@ def add_subcommands(subparsers) -> None:
     sim.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="scenario override (dotted keys, YAML values), e.g. --set num_humans=10 "
                      "--set observation.noise_std=0.05")
-    sim.add_argument("--data-dir", default=None, help="replay: directory of frame/ped/x/y files")
+    sim.add_argument("--data", "--data-dir", dest="data_dir", default=None, metavar="DIR",
+                     help="replay: any directory of whitespace-separated 'frame ped x y' files")
     _add_run_args(sim, demo=False)
     sim.set_defaults(func=cmd_simulate)
 
@@ -257,9 +288,13 @@ def _run(
         return 2
     try:
         overrides = _parse_kv(set_items, "--set")
-        if data_dir is not None:
-            overrides["data_dir"] = data_dir
         scenario = load_scenario(scenario_name, overrides)
+        if data_dir is not None:
+            if not hasattr(scenario, "data_dir"):
+                raise ValueError(f"--data: scenario {scenario.name!r} ({scenario.kind}) replays no recordings")
+            if not Path(data_dir).is_dir():
+                raise ValueError(f"--data: not a directory: {data_dir}")
+            scenario = load_scenario(scenario_name, {**overrides, "data_dir": data_dir})
         sigp_overrides = {k: _tuplify(v) for k, v in _parse_kv(sigp_items, "--sigp").items()}
     except (ValueError, FileNotFoundError) as exc:
         print(f"sigp: {exc}", file=err)

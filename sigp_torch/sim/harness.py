@@ -10,17 +10,28 @@ One simulation step of ``dt`` seconds at state ``k`` (time ``k * dt``):
    preferred speed (and stop there). In the *visible* setting the robot is an
    ORCA agent too, whose position and velocity are overwritten with the
    robot's before every ORCA step, so humans avoid it; in the *invisible*
-   setting it is not in the ORCA simulation at all. Replayed humans follow
-   their recorded tracks;
+   setting it is not in the ORCA simulation at all. Scenarios with a
+   ``make_crowd`` method bring their own crowd (social force humans that the
+   visible robot repels, goal-changing crowds; see :mod:`.crowds`). Replayed
+   humans follow their recorded tracks;
 3. the robot moves (holonomic): ``p_{k+1} = p_k + v dt``;
 4. the sensor measures the humans at ``k + 1`` (Gaussian noise, dropped
-   measurements as a mask);
+   measurements and people beyond ``observation.sensor_range`` from the
+   robot as a mask); people with no measurement in the controller's history
+   window are left out of the observation;
 5. the episode ends at a collision (checked first), at the goal, at the
    time limit, or when the controller raises (recorded as an error).
 
+Every episode is checked for being *unwinnable* (a collision every planner
+must suffer in the first second, :func:`.unwinnable.check_layout`, from the
+layout alone); summaries report those apart. Replay episodes also carry the
+replaced person's own recorded walk (``EpisodeResult.human``), the ``human``
+row of :func:`summarise` and the reference of the path length ratio.
+
 Seeds: episode ``i`` of a run with seed ``s`` uses
 :func:`episode_seed(s, i) <episode_seed>`, so every planner meets the same
-episodes. The layout and the sensor draw from separate streams of it.
+episodes. The layout, the sensor and the crowd (goal changes) draw from
+separate streams of it.
 """
 
 from __future__ import annotations
@@ -34,8 +45,9 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 
 from .controllers import EpisodeInfo, Observation, Plan, make_controller
-from .metrics import EpisodeMetrics, aggregate, episode_metrics
-from .replay import track_positions
+from .crowds import make_crowd
+from .metrics import EpisodeMetrics, aggregate, episode_metrics, path_ratio
+from .replay import human_episode, track_positions
 from .scenarios import EpisodeLayout, Scenario
 
 __all__ = [
@@ -46,6 +58,8 @@ __all__ = [
     "run_episode",
     "run_benchmark",
     "summarise",
+    "human_results",
+    "HUMAN_ROW",
 ]
 
 
@@ -88,6 +102,12 @@ class EpisodeResult:
     plans: list[PlanSnapshot] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
     traceback: Optional[str] = None
+    # every planner must collide in the first second (:mod:`.unwinnable`); also metrics.unwinnable
+    unwinnable: bool = False
+    unwinnable_reason: Optional[str] = None
+    # replay: the replaced person's own recorded walk (the ``human`` row) at the states
+    human: Optional[EpisodeMetrics] = None
+    human_pos: Optional[np.ndarray] = None
 
     @property
     def steps(self) -> int:
@@ -99,6 +119,7 @@ class EpisodeResult:
             "seed": self.seed,
             "status": self.status,
             **self.metrics.to_dict(),
+            "unwinnable_reason": self.unwinnable_reason,
             "error_message": self.error,
         }
         if self.info:
@@ -171,61 +192,6 @@ def resample_history(
 # ----------------------------------------------------------------------------
 
 
-class _OrcaCrowd:
-    def __init__(self, scn: Scenario, layout: EpisodeLayout, visible: bool) -> None:
-        import pyrvo
-
-        o = scn.orca
-        self.dt = scn.dt
-        self.goals = layout.human_goals
-        self.speeds = layout.human_pref_speeds
-        n = layout.num_humans
-        self.sim = pyrvo.RVOSimulator(
-            scn.dt, o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst,
-            scn.human_radius + o.radius_padding, scn.human_pref_speed,
-        )
-        self.ids = []
-        for i in range(n):
-            p = layout.human_starts[i]
-            self.ids.append(
-                self.sim.add_agent(
-                    (float(p[0]), float(p[1])), o.neighbor_dist, o.max_neighbors, o.time_horizon,
-                    o.time_horizon_obst, float(layout.human_radii[i]) + o.radius_padding,
-                    float(self.speeds[i]), (0.0, 0.0),
-                )
-            )
-        self.robot_id = None
-        if visible:
-            p = layout.robot_start
-            self.robot_id = self.sim.add_agent(
-                (float(p[0]), float(p[1])), o.neighbor_dist, o.max_neighbors, o.time_horizon,
-                o.time_horizon_obst, scn.robot.radius + o.radius_padding, scn.robot.max_speed, (0.0, 0.0),
-            )
-        self.pos = np.asarray(layout.human_starts, float).reshape(n, 2).copy()
-
-    def positions(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        return self.pos, np.ones(len(self.ids), bool)
-
-    def step(self, k: int, robot_pos: np.ndarray, robot_vel: np.ndarray, robot_cmd: np.ndarray) -> None:
-        sim = self.sim
-        for i, aid in enumerate(self.ids):
-            d = self.goals[i] - self.pos[i]
-            dist = float(np.hypot(d[0], d[1]))
-            if dist < 1e-6:
-                pref = (0.0, 0.0)
-            else:
-                s = min(float(self.speeds[i]), dist / self.dt)
-                pref = (float(d[0] / dist * s), float(d[1] / dist * s))
-            sim.set_agent_pref_velocity(aid, pref)
-        if self.robot_id is not None:
-            rid = self.robot_id
-            sim.set_agent_position(rid, (float(robot_pos[0]), float(robot_pos[1])))
-            sim.set_agent_velocity(rid, (float(robot_vel[0]), float(robot_vel[1])))
-            sim.set_agent_pref_velocity(rid, (float(robot_cmd[0]), float(robot_cmd[1])))
-        sim.do_step()
-        self.pos = np.array([sim.get_agent_position(aid).to_tuple() for aid in self.ids], float).reshape(-1, 2)
-
-
 class _ReplayCrowd:
     def __init__(self, scn: Scenario, layout: EpisodeLayout, max_steps: int) -> None:
         times = np.arange(max_steps + 1) * scn.dt
@@ -270,7 +236,8 @@ def run_episode(
     scn = scenario
     visible = scn.visible if visible is None else bool(visible)
     ss = np.random.SeedSequence(int(seed))
-    layout_rng, sensor_rng = (np.random.default_rng(s) for s in ss.spawn(2))
+    # spawn(3)[:2] equals spawn(2): adding the crowd's stream left episodes unchanged
+    layout_rng, sensor_rng, crowd_rng = (np.random.default_rng(s) for s in ss.spawn(3))
     layout = scn.sample(layout_rng)
     dt = scn.dt
     limit_steps = int(math.ceil(layout.time_limit / dt - 1e-9))
@@ -278,7 +245,10 @@ def run_episode(
     n = layout.num_humans
     name = planner_name or getattr(controller, "name", type(controller).__name__)
 
-    crowd = _ReplayCrowd(scn, layout, S_max) if layout.tracks is not None else _OrcaCrowd(scn, layout, visible)
+    if layout.tracks is not None:
+        crowd = _ReplayCrowd(scn, layout, S_max)
+    else:
+        crowd = make_crowd(scn, layout, visible, crowd_rng)
     tol = scn.tolerance
     rr = scn.robot.radius
     obs_cfg = scn.observation
@@ -300,6 +270,8 @@ def run_episode(
         drop = sensor_rng.uniform(size=n) < obs_cfg.drop_prob if obs_cfg.drop_prob > 0 else np.zeros(n, bool)
         meas[k] = np.where(pr[:, None], hp + noise, 0.0)
         meas_ok[k] = pr & ~drop
+        if obs_cfg.sensor_range is not None:  # out of range: masked (robot_pos[k] is set first)
+            meas_ok[k] &= np.linalg.norm(hp - robot_pos[k], axis=1) <= obs_cfg.sensor_range
 
     robot_pos[0] = layout.robot_start
     log_humans(0)
@@ -341,8 +313,6 @@ def run_episode(
             rh, _ = resample_history(robot_pos[: k + 1, None, :], None, dt, k, c_dt, m, pad_first=True)
             ph, pm = resample_history(meas[: k + 1], meas_ok[: k + 1], dt, k, c_dt, m)
             sel = present[k] & pm.any(axis=1)
-            if obs_cfg.sensor_range is not None:
-                sel &= np.linalg.norm(humans_pos[k] - robot_pos[k], axis=1) <= obs_cfg.sensor_range
             obs = Observation(
                 time=k * dt,
                 dt=c_dt,
@@ -389,6 +359,15 @@ def run_episode(
         plan_times=plan_times[:last] if error is None else plan_times[: last + 1],
         error=error is not None,
     )
+    from .unwinnable import check_layout  # noqa: PLC0415 (lazy: python -m sigp_torch.sim.unwinnable)
+
+    reach = check_layout(scn, layout, visible=visible)
+    metrics.unwinnable = reach.unwinnable
+    human = human_pos = None
+    if layout.reference is not None:
+        human, human_pos, ref_length = human_episode(scn, layout)
+        human.unwinnable = reach.unwinnable
+        metrics.path_ratio = path_ratio(metrics, ref_length)
     return EpisodeResult(
         planner=name,
         scenario=scn.name,
@@ -410,8 +389,12 @@ def run_episode(
         plan_times=plan_times[:last].copy() if error is None else plan_times[: last + 1].copy(),
         metrics=metrics,
         plans=plans,
-        info={**layout.info, "visible": visible and layout.tracks is None},
+        info={**layout.info, **getattr(crowd, "info", {}), "visible": visible and layout.tracks is None},
         traceback=tb,
+        unwinnable=reach.unwinnable,
+        unwinnable_reason=reach.reason,
+        human=human,
+        human_pos=human_pos,
     )
 
 
@@ -514,9 +497,32 @@ def run_benchmark(
     return {p: [r for r in rs if r is not None] for p, rs in results.items()}
 
 
+HUMAN_ROW = "human"
+
+
+def human_results(results: dict[str, list[EpisodeResult]]) -> list[tuple[int, EpisodeMetrics]]:
+    """The replaced person's metrics per episode index (replay runs; empty
+    otherwise), from whichever planner ran that episode."""
+    by_index: dict[int, EpisodeMetrics] = {}
+    for rs in results.values():
+        for r in rs:
+            if r.human is not None:
+                by_index.setdefault(r.index, r.human)
+    return sorted(by_index.items())
+
+
 def summarise(results: dict[str, list[EpisodeResult]], method: str = "t") -> dict[str, dict[str, Any]]:
-    """Aggregate metrics per planner (see :func:`~sigp_torch.sim.metrics.aggregate`)."""
-    return {
+    """Aggregate metrics per planner (see :func:`~sigp_torch.sim.metrics.aggregate`).
+
+    Replay runs get one more row, ``human`` (:data:`HUMAN_ROW`, after the
+    planners): the replaced people's own recorded walks on the same episodes
+    (:func:`~sigp_torch.sim.replay.human_episode`; no planning time).
+    """
+    out = {
         p: aggregate([r.metrics for r in rs], plan_times=[r.plan_times for r in rs], method=method)
         for p, rs in results.items()
     }
+    humans = human_results(results)
+    if humans and HUMAN_ROW not in out:
+        out[HUMAN_ROW] = aggregate([m for _, m in humans], plan_times=[np.zeros(0)], method=method)
+    return out

@@ -25,9 +25,26 @@ Definitions (per episode):
   the share whose speed ``|p_k - p_{k-1}| / dt`` is below
   ``freeze_ratio * pref_speed`` (10 %).
 * planning time: median and 95th percentile of the per-step times.
+* minimum centre distance: smallest centre distance to a present person over
+  states ``0 .. end`` (NaN without people); *contact at d* means it is ``< d``.
+* path length ratio (replay, set by the harness): path length / the replaced
+  person's own path length on the same episode, for successful episodes only
+  (NaN otherwise, and when the reference is not positive).
+* unwinnable (set by the harness, :mod:`.unwinnable`): every planner must
+  collide within the first second.
+
+``stop_at_collision=False`` (the recorded human of a replay episode) evaluates
+up to the goal state (else the last state) even after a collision; the episode
+is still a collision when one occurs at or before that state.
 
 Aggregates: Wilson score intervals (95 %) for rates, Student-t intervals for
 means (or a percentile bootstrap), pooled median / p95 for planning time.
+Besides the rates over all episodes: ``success_winnable`` /
+``collision_winnable`` over the episodes not flagged unwinnable;
+``contact_<d>`` (``d`` in :data:`CONTACT_DISTS`, e.g. ``contact_0.21``): share
+of episodes without a controller error whose minimum centre distance is
+``< d``; ``path_ratio`` (mean) and ``path_ratio_over_1.25`` (share of the
+episodes with a path ratio whose ratio is ``> 1.25``).
 """
 
 from __future__ import annotations
@@ -49,6 +66,10 @@ __all__ = [
     "aggregate",
     "RATE_KEYS",
     "MEAN_KEYS",
+    "CONTACT_DISTS",
+    "PATH_RATIO_THRESHOLD",
+    "contact_key",
+    "path_ratio",
 ]
 
 Z95 = 1.959963984540054
@@ -70,6 +91,9 @@ class EpisodeMetrics:
     plan_time_p95: float
     steps: int
     end_step: int
+    min_centre_dist: float = math.nan
+    path_ratio: float = math.nan
+    unwinnable: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -115,6 +139,7 @@ def episode_metrics(
     error: bool = False,
     discomfort_dist: float = 0.2,
     freeze_ratio: float = 0.1,
+    stop_at_collision: bool = True,
 ) -> EpisodeMetrics:
     """Metrics of one episode (see the module docstring for the definitions)."""
     robot_pos = np.asarray(robot_pos, float)
@@ -122,11 +147,17 @@ def episode_metrics(
     goal = np.asarray(goal, float)
     g = gaps(robot_pos, humans_pos, robot_radius, human_radii, present)
     step_gap = g.min(axis=1) if g.shape[1] else np.full(S + 1, np.inf)
+    centre = g + (robot_radius + np.broadcast_to(np.asarray(human_radii, float), (g.shape[1],)))[None, :]
+    step_centre = centre.min(axis=1) if g.shape[1] else np.full(S + 1, np.inf)
     at_goal = np.linalg.norm(robot_pos - goal[None, :], axis=1) < goal_tolerance
 
     k_col = _first(step_gap < 0)
     k_goal = _first(at_goal)
-    if k_col is not None and (k_goal is None or k_col <= k_goal):
+    if not stop_at_collision:
+        end = k_goal if k_goal is not None else S
+        collision = k_col is not None and k_col <= end and not error
+        reached = k_goal is not None and not collision
+    elif k_col is not None and (k_goal is None or k_col <= k_goal):
         end = k_col
         collision = not error
         reached = False
@@ -148,6 +179,8 @@ def episode_metrics(
         discomfort = math.nan
     finite = step_gap[: end + 1][np.isfinite(step_gap[: end + 1])]
     min_gap = float(finite.min()) if finite.size else math.nan
+    finite_c = step_centre[: end + 1][np.isfinite(step_centre[: end + 1])]
+    min_centre = float(finite_c.min()) if finite_c.size else math.nan
     seg = np.linalg.norm(np.diff(robot_pos[: end + 1], axis=0), axis=1)
     path_length = float(seg.sum())
     speed = seg / dt
@@ -174,7 +207,17 @@ def episode_metrics(
         plan_time_p95=float(np.percentile(pt, 95)) if pt.size else math.nan,
         steps=int(S),
         end_step=int(end),
+        min_centre_dist=min_centre,
     )
+
+
+def path_ratio(metrics: EpisodeMetrics, reference_length: float) -> float:
+    """``metrics.path_length / reference_length`` for a successful episode with
+    a positive finite reference, else NaN (missing)."""
+    ref = float(reference_length)
+    if not metrics.success or not math.isfinite(ref) or ref <= 0:
+        return math.nan
+    return float(metrics.path_length) / ref
 
 
 # ----------------------------------------------------------------------------
@@ -244,7 +287,17 @@ def bootstrap_interval(
 
 
 RATE_KEYS = ("success", "collision", "timeout", "error")
-MEAN_KEYS = ("nav_time", "min_gap", "discomfort", "path_length", "freezing", "mean_speed")
+MEAN_KEYS = ("nav_time", "min_gap", "discomfort", "path_length", "freezing", "mean_speed", "path_ratio")
+#: Centre distances (m) of the contact rates (DistNav-style, besides the radius-sum collision).
+CONTACT_DISTS = (0.21, 0.3)
+#: Path length ratios above this count as detours (DistNav-style).
+PATH_RATIO_THRESHOLD = 1.25
+
+
+def contact_key(dist: float) -> str:
+    """Summary key of the contact rate at ``dist`` (``0.21`` -> ``contact_0.21``)."""
+    return f"contact_{float(dist):g}"
+
 # Natural ranges: interval ends are clipped to them (a t-interval of a share can
 # otherwise reach below 0).
 _RANGES = {
@@ -253,6 +306,7 @@ _RANGES = {
     "path_length": (0.0, math.inf),
     "freezing": (0.0, 1.0),
     "mean_speed": (0.0, math.inf),
+    "path_ratio": (0.0, math.inf),
 }
 
 
@@ -268,6 +322,7 @@ def aggregate(
     plan_times: Optional[Sequence[np.ndarray]] = None,
     method: str = "t",
     rng: Optional[np.random.Generator] = None,
+    contact_dists: Sequence[float] = CONTACT_DISTS,
 ) -> dict[str, Any]:
     """Aggregate per-episode metrics.
 
@@ -278,10 +333,16 @@ def aggregate(
     so its mean is over successful episodes). Planning time: median and p95
     of the pooled per-step times when ``plan_times`` is given, else of the
     per-episode medians / p95s. Interval ends are clipped to each metric's
-    natural range (shares to [0, 1], times and lengths to >= 0).
+    natural range (shares to [0, 1], times and lengths to >= 0). The
+    unwinnable split, contact rates and path-ratio share are described in the
+    module docstring; a rate without episodes is NaN with ``n == 0`` (shown as
+    missing).
     """
     if method not in ("t", "bootstrap"):
         raise ValueError(f"method must be 't' or 'bootstrap', got {method!r}")
+    dists = [float(d) for d in contact_dists]
+    if any(not math.isfinite(d) or d <= 0 for d in dists):
+        raise ValueError(f"contact_dists must be positive distances, got {list(contact_dists)!r}")
     n = len(episodes)
     out: dict[str, Any] = {"episodes": n}
     for key in RATE_KEYS:
@@ -293,6 +354,18 @@ def aggregate(
         vals = [getattr(e, key) for e in ok]
         iv = t_interval(vals) if method == "t" else bootstrap_interval(vals, rng=rng)
         out[key] = _clip(iv, *_RANGES[key]) if key in _RANGES else iv
+    winnable = [e for e in episodes if not e.unwinnable]
+    out["unwinnable_count"] = n - len(winnable)
+    out["winnable_episodes"] = len(winnable)
+    for key in ("success", "collision"):
+        out[f"{key}_winnable"] = wilson_interval(sum(bool(getattr(e, key)) for e in winnable), len(winnable))
+    for d in dists:
+        k = sum(math.isfinite(e.min_centre_dist) and e.min_centre_dist < d for e in ok)
+        out[contact_key(d)] = wilson_interval(k, len(ok))
+    ratios = [e.path_ratio for e in ok if math.isfinite(e.path_ratio)]
+    out[f"path_ratio_over_{PATH_RATIO_THRESHOLD:g}"] = wilson_interval(
+        sum(r > PATH_RATIO_THRESHOLD for r in ratios), len(ratios)
+    )
     if plan_times is not None:
         pooled = np.concatenate([np.asarray(p, float).ravel() for p in plan_times] or [np.zeros(0)])
         pooled = pooled[np.isfinite(pooled)]

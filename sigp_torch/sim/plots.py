@@ -57,6 +57,9 @@ def _draw_episode(ax, r: EpisodeResult, plan_every_s: float = 2.0) -> None:
             sig = np.sqrt(np.clip(snap.var, 0.0, None))
             for (x, y), s in zip(snap.mean, sig):
                 ax.add_patch(Circle((x, y), s, fc="tab:orange", ec="none", alpha=0.07, zorder=2))
+    hpos = getattr(r, "human_pos", None)
+    if hpos is not None:  # replay: the replaced person's own recorded walk
+        ax.plot(hpos[:, 0], hpos[:, 1], color="tab:green", lw=1.0, ls="--", zorder=2)
     rp = r.robot_pos
     ax.plot(rp[:, 0], rp[:, 1], color="tab:blue", lw=1.6, zorder=3)
     ax.add_patch(Circle(rp[0], r.robot_radius, fc="none", ec="tab:blue", lw=1.0, zorder=3))
@@ -77,7 +80,8 @@ def plot_trajectories(
 ) -> Path:
     """A grid: one row per planner, one column per episode (the same seeded
     episodes in each column). Robot in blue with its chosen GP means (orange)
-    and 1-sigma tubes; humans in grey (final positions as discs)."""
+    and 1-sigma tubes; humans in grey (final positions as discs); in replay
+    the replaced person's recorded walk dashed green."""
     plt = _plt()
     planners = list(results)
     cols = max(1, min(episodes, max((len(v) for v in results.values()), default=1)))

@@ -1,9 +1,12 @@
-"""Recorded-crowd replay: ``frame ped x y`` files, tracks, interpolation.
+"""Recorded-crowd replay: ``frame ped x y`` files, tracks, interpolation,
+and the replaced person's own track (the ``human`` baseline).
 
 A file has one row per (frame, pedestrian), whitespace separated, four
-numbers (ids may be written as floats, e.g. ``780.0 1.0 1.41 -5.68``). Blank
-lines are skipped; any other row that is not four finite numbers stops the
-load with a ``ValueError`` naming the file and the line.
+numbers (ids may be written as floats, e.g. ``780.0 1.0 1.41 -5.68``). Files
+are read by the project's loader, :func:`sigp_torch.data.load_recording`:
+blank lines are skipped; any other row that is not four finite numbers with
+integer ids, or a repeated (frame, ped) pair, stops the load with a
+``ValueError`` naming the file and the line. A file without rows has no tracks.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ __all__ = [
     "load_recording",
     "track_positions",
     "sample_replay_episode",
+    "reference_states",
+    "human_episode",
 ]
 
 
@@ -50,66 +55,29 @@ class Recording:
         return Path(self.path).stem
 
 
-def _parse_rows(path: str) -> np.ndarray:
-    """Row-by-row parser with precise errors (``file:line``)."""
-    rows: list[tuple[float, float, float, float]] = []
-    with open(path, encoding="utf-8") as fh:
-        for lineno, line in enumerate(fh, start=1):
-            text = line.strip()
-            if not text:
-                continue
-            parts = text.split()
-            if len(parts) != 4:
-                raise ValueError(
-                    f"{path}:{lineno}: expected 4 whitespace-separated numbers "
-                    f"(frame ped x y), got {len(parts)} fields: {text!r}"
-                )
-            try:
-                vals = tuple(float(p) for p in parts)
-            except ValueError:
-                raise ValueError(f"{path}:{lineno}: not a number in row {text!r}") from None
-            if not all(math.isfinite(v) for v in vals):
-                raise ValueError(f"{path}:{lineno}: non-finite value in row {text!r}")
-            if not (vals[0].is_integer() and vals[1].is_integer()):
-                raise ValueError(f"{path}:{lineno}: frame and ped ids must be integers, got {text!r}")
-            rows.append(vals)  # type: ignore[arg-type]
-    return np.asarray(rows, dtype=float).reshape(-1, 4)
-
-
 def parse_recording(path: os.PathLike | str) -> Recording:
-    """Parse one ``frame ped x y`` file into per-person tracks (sorted by frame).
+    """Parse one ``frame ped x y`` file into per-person tracks (sorted by ped
+    id, each by frame) with :func:`sigp_torch.data.load_recording`.
 
-    A malformed row raises ``ValueError("FILE:LINE: ...")``.
+    A malformed row raises ``ValueError("FILE, line N: ...")``.
     """
-    path = str(path)
-    arr = None
-    try:  # fast path; any problem falls back to the precise row-by-row parser
-        import warnings
+    from ..data import load_recording as _load_rows
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            fast = np.loadtxt(path, dtype=float, ndmin=2)
-        if (
-            fast.shape[1] == 4
-            and np.all(np.isfinite(fast))
-            and np.all(fast[:, :2] == np.round(fast[:, :2]))
-        ):
-            arr = fast
-    except ValueError:
-        pass
-    if arr is None or arr.size == 0:
-        arr = _parse_rows(path)
-    if arr.shape[0] == 0:
-        return Recording(path, ())
-    tracks = []
-    for pid in np.unique(arr[:, 1]):
-        sel = arr[arr[:, 1] == pid]
-        sel = sel[np.argsort(sel[:, 0], kind="stable")]
-        if np.any(np.diff(sel[:, 0]) == 0):
-            dup = sel[np.argmax(np.diff(sel[:, 0]) == 0), 0]
-            raise ValueError(f"{path}: ped {int(pid)} has two rows at frame {int(dup)}")
-        tracks.append(Track(int(pid), sel[:, 0].copy(), sel[:, 2:4].copy()))
-    return Recording(path, tuple(tracks))
+    path = str(path)
+    with open(path, encoding="utf-8") as fh:
+        if not any(line.strip() for line in fh):
+            return Recording(path, ())
+    rows = _load_rows(path)  # sorted by (frame, ped); duplicates rejected
+    order = np.argsort(rows.ped_ids, kind="stable")  # keeps frames ascending per person
+    peds = rows.ped_ids[order]
+    frames = rows.frames[order].astype(float)
+    xy = rows.positions[order]
+    cuts = np.flatnonzero(np.diff(peds)) + 1
+    tracks = tuple(
+        Track(int(peds[a]), frames[a:b].copy(), xy[a:b].copy())
+        for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(peds)])
+    )
+    return Recording(path, tracks)
 
 
 @lru_cache(maxsize=64)
@@ -215,19 +183,9 @@ def _eligible_uncached(scn: "Replay", rec: Recording) -> list[int]:
     return out
 
 
-def sample_replay_episode(scn: "Replay", rng: np.random.Generator) -> "EpisodeLayout":
+def _episode_layout(scn: "Replay", rec: Recording, ego_idx: int) -> "EpisodeLayout":
     from .scenarios import EpisodeLayout
 
-    recs = _recordings(scn)
-    candidates = [(r, i) for r in recs for i in _eligible(scn, r)]
-    if not candidates:
-        raise ValueError(
-            f"replay: no pedestrian in {scn.resolved_data_dir} satisfies min_duration="
-            f"{scn.min_duration}, min_path_length={scn.min_path_length}, "
-            f"min_neighbors={scn.min_neighbors}, start_clearance={scn.start_clearance}"
-            + (f", ped_id={scn.ped_id}" if scn.ped_id is not None else "")
-        )
-    rec, ego_idx = candidates[int(rng.integers(len(candidates)))]
     ego = rec.tracks[ego_idx]
     fdt = _frame_dt(scn, rec)
     duration = (ego.frames[-1] - ego.frames[0]) / scn.frame_step * fdt
@@ -260,4 +218,99 @@ def sample_replay_episode(scn: "Replay", rng: np.random.Generator) -> "EpisodeLa
             "ped_ids": ids,
             "frame_dt": fdt,
         },
+        reference=((ego.frames - f0) / scn.frame_step * fdt, ego.xy.copy()),
     )
+
+
+def sample_replay_episode(scn: "Replay", rng: np.random.Generator) -> "EpisodeLayout":
+    """Draw an eligible person uniformly (one ``rng.integers`` call) and build
+    their episode. With ``scn.safe_start``, a draw whose start someone else's
+    track reaches (radius sum) within the first second is replaced by a draw
+    among the people not tried yet."""
+    recs = _recordings(scn)
+    candidates = [(r, i) for r in recs for i in _eligible(scn, r)]
+    if not candidates:
+        raise ValueError(
+            f"replay: no pedestrian in {scn.resolved_data_dir} satisfies min_duration="
+            f"{scn.min_duration}, min_path_length={scn.min_path_length}, "
+            f"min_neighbors={scn.min_neighbors}, start_clearance={scn.start_clearance}"
+            + (f", ped_id={scn.ped_id}" if scn.ped_id is not None else "")
+        )
+    pick = int(rng.integers(len(candidates)))
+    layout = _episode_layout(scn, *candidates[pick])
+    if not scn.safe_start:
+        return layout
+    from .unwinnable import check_layout
+
+    remaining: list[int] = []
+    redraws = 0
+    while check_layout(scn, layout, visible=False).threatened:
+        if redraws == 0:
+            remaining = list(range(len(candidates)))
+        remaining.remove(pick)
+        if not remaining:
+            raise ValueError(
+                f"replay: every eligible pedestrian in {scn.resolved_data_dir} has someone reaching their "
+                "start within the first second (safe_start: false keeps them)"
+            )
+        pick = remaining[int(rng.integers(len(remaining)))]
+        layout = _episode_layout(scn, *candidates[pick])
+        redraws += 1
+    if redraws:
+        layout.info["spawn_redraws"] = redraws
+    return layout
+
+
+def reference_states(scn, layout: "EpisodeLayout") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The replaced person at the simulation's states, with everybody else.
+
+    States ``k = 0 .. S``, ``S = min(ceil(D / dt), ceil(time_limit / dt))``
+    with ``D`` the person's recorded duration: their track linearly
+    interpolated at ``k * dt`` (held at its last point after ``D``), and the
+    other people at the same times (:func:`track_positions`). Returns
+    ``pos (S + 1, 2)``, ``others (S + 1, n, 2)``, ``present (S + 1, n)``.
+    """
+    if layout.reference is None:
+        raise ValueError("layout has no reference track (only replay episodes have one)")
+    t, xy = (np.asarray(a, float) for a in layout.reference)
+    if t.ndim != 1 or xy.shape != (t.shape[0], 2) or t.shape[0] < 1:
+        raise ValueError(f"layout.reference must be (times (k,), xy (k, 2)), got {t.shape}, {xy.shape}")
+    dt = float(scn.dt)
+    S = min(int(math.ceil((t[-1] - t[0]) / dt - 1e-9)), int(math.ceil(layout.time_limit / dt - 1e-9)))
+    times = t[0] + np.arange(S + 1) * dt
+    tt = np.clip(times, t[0], t[-1])
+    pos = np.stack([np.interp(tt, t, xy[:, 0]), np.interp(tt, t, xy[:, 1])], axis=1)
+    others, present = track_positions(layout.tracks or [], times)
+    return pos, others, present
+
+
+def human_episode(scn, layout: "EpisodeLayout"):
+    """Metrics of the replaced person's own recorded walk (the ``human`` row).
+
+    The same :func:`~sigp_torch.sim.metrics.episode_metrics` as the robot's,
+    on :func:`reference_states`, against the same other people, with the
+    robot's radius, goal (the person's last point), goal tolerance, preferred
+    speed and time limit; the walk is evaluated to the goal even after a
+    collision (``stop_at_collision=False``: the person did walk on).
+    Returns ``(metrics, positions (S + 1, 2), reference_length)``:
+    ``reference_length`` is the path length up to the first state within the
+    goal tolerance (the denominator of every row's path length ratio), NaN if
+    the person does not get there within the time limit.
+    """
+    from .metrics import episode_metrics, path_ratio
+
+    pos, others, present = reference_states(scn, layout)
+    m = episode_metrics(
+        pos, others, scn.dt, layout.robot_goal,
+        robot_radius=scn.robot.radius, human_radii=layout.human_radii,
+        pref_speed=scn.robot.preferred_speed, goal_tolerance=scn.tolerance,
+        time_limit=layout.time_limit, present=present, stop_at_collision=False,
+    )
+    at_goal = np.flatnonzero(np.linalg.norm(pos - np.asarray(layout.robot_goal, float), axis=1) < scn.tolerance)
+    if at_goal.size:
+        seg = np.linalg.norm(np.diff(pos[: at_goal[0] + 1], axis=0), axis=1)
+        ref = float(seg.sum())
+    else:
+        ref = math.nan
+    m.path_ratio = path_ratio(m, ref)
+    return m, pos, ref

@@ -10,20 +10,24 @@ scenario, ``kind`` selects the dataclass). :func:`load_scenario` accepts a name
 the key. The built-in defaults in :data:`BUILTIN_SCENARIOS` are the same values
 as the shipped YAML files (a test checks this), so an installed package without
 the ``configs`` folder still works.
+
+The nested blocks are defined in :mod:`.scenario_blocks` and loading in
+:mod:`.scenario_loading` (both re-exported here); the reactive-crowd scenarios
+(social force, CrowdNav++) in :mod:`.scenarios_reactive`, registered in
+:data:`SCENARIO_KINDS` and :data:`BUILTIN_SCENARIOS` when this module loads.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Optional, Union
+from typing import Any, ClassVar, Optional
 
 import numpy as np
+
+from .scenario_blocks import ObservationConfig, OrcaConfig, RobotConfig
 
 __all__ = [
     "RobotConfig",
@@ -46,54 +50,6 @@ __all__ = [
 
 
 # ----------------------------------------------------------------------------
-# Nested configuration blocks
-# ----------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RobotConfig:
-    """The robot's body and limits. ``start``/``goal`` of ``None`` mean the
-    scenario's own default (e.g. the circle's south and north points)."""
-
-    radius: float = 0.3
-    max_speed: float = 1.0
-    pref_speed: Optional[float] = None  # None: equal to max_speed
-    start: Optional[tuple[float, float]] = None
-    goal: Optional[tuple[float, float]] = None
-
-    @property
-    def preferred_speed(self) -> float:
-        return self.max_speed if self.pref_speed is None else self.pref_speed
-
-
-@dataclass(frozen=True)
-class OrcaConfig:
-    """ORCA parameters of the simulated humans (CrowdNav's values)."""
-
-    neighbor_dist: float = 10.0
-    max_neighbors: int = 10
-    time_horizon: float = 5.0
-    time_horizon_obst: float = 5.0
-    radius_padding: float = 0.01  # CrowdNav pads the ORCA radius by 0.01 m
-
-
-@dataclass(frozen=True)
-class ObservationConfig:
-    """What the controller's sensor does to the humans' positions.
-
-    ``noise_std``: standard deviation (m) of independent Gaussian noise per
-    coordinate and measurement. ``drop_prob``: probability that one measurement
-    of one person is missing (reported through the mask, never as NaN).
-    ``sensor_range``: people farther than this from the robot are not reported
-    (``None``: unlimited).
-    """
-
-    noise_std: float = 0.0
-    drop_prob: float = 0.0
-    sensor_range: Optional[float] = None
-
-
-# ----------------------------------------------------------------------------
 # Episode layout
 # ----------------------------------------------------------------------------
 
@@ -106,6 +62,8 @@ class EpisodeLayout:
     ``tracks`` is ``None``. For replay, ``tracks`` is a list of ``n``
     ``(times (k,), xy (k, 2))`` pairs (seconds from the episode start) and the
     starts/goals are the tracks' first/last points (not used by the crowd).
+    ``reference`` (replay): the replaced person's own recorded track, a
+    ``(times (k,), xy (k, 2))`` pair, for the ``human`` baseline row.
     """
 
     robot_start: np.ndarray
@@ -117,6 +75,7 @@ class EpisodeLayout:
     time_limit: float
     tracks: Optional[list[tuple[np.ndarray, np.ndarray]]] = None
     info: dict[str, Any] = field(default_factory=dict)
+    reference: Optional[tuple[np.ndarray, np.ndarray]] = None
 
     @property
     def num_humans(self) -> int:
@@ -170,6 +129,8 @@ class Scenario:
             raise ValueError(f"scenario {self.name!r}: observation.drop_prob must be in [0, 1)")
         if self.observation.noise_std < 0:
             raise ValueError(f"scenario {self.name!r}: observation.noise_std must be >= 0")
+        if self.observation.sensor_range is not None and not self.observation.sensor_range > 0:
+            raise ValueError(f"scenario {self.name!r}: observation.sensor_range must be > 0 or null")
 
     def sample(self, rng: np.random.Generator) -> EpisodeLayout:  # pragma: no cover
         raise NotImplementedError
@@ -317,6 +278,13 @@ class Corridor(Scenario):
     a small margin they brush shoulders. Each walks straight along x to
     ``goal_overshoot`` beyond the corridor's far end (their y is kept).
     The corridor has no walls in the simulation.
+
+    ``safe_start`` (default on): a layout in which someone's path (the ORCA
+    crowd without the robot) comes within the radius sum of the robot's start
+    during the first second is redrawn whole (at most ``max_attempts`` times;
+    ``info["spawn_redraws"]`` counts the redraws), so a robot that stays put
+    is safe for a second and no layout is unwinnable
+    (:mod:`~sigp_torch.sim.unwinnable`). ``false`` gives the old layouts.
     """
 
     kind: ClassVar[str] = "corridor"
@@ -329,8 +297,26 @@ class Corridor(Scenario):
     spawn_margin: float = 0.05
     start_clearance: float = 1.0
     max_attempts: int = 10000
+    safe_start: bool = True
 
     def sample(self, rng: np.random.Generator) -> EpisodeLayout:
+        layout = self._sample_once(rng)
+        if not self.safe_start:
+            return layout
+        from .unwinnable import check_layout
+
+        for redraws in range(self.max_attempts):
+            if not check_layout(self, layout, visible=False).threatened:
+                if redraws:
+                    layout.info["spawn_redraws"] = redraws
+                return layout
+            layout = self._sample_once(rng)
+        raise RuntimeError(
+            f"{self.name or self.kind}: no layout with a safe start (nobody reaching the robot's start "
+            f"in the first second) after {self.max_attempts} attempts"
+        )
+
+    def _sample_once(self, rng: np.random.Generator) -> EpisodeLayout:
         L, W, r = self.length, self.width, self.human_radius
         rs, rg = self._robot_endpoints((-L / 2, 0.0), (L / 2, 0.0))
         n_with = int(round(self.with_flow_share * self.num_humans))
@@ -395,6 +381,14 @@ class Replay(Scenario):
     ``/work/shared/data/eth_ucy/raw/all_data``; env ``SIGP_ETH_UCY_DIR`` wins).
     ``frame_dt_overrides`` maps a file stem to its true seconds per
     ``frame_step`` frame ids (biwi_eth's file runs 10/6 too fast at 0.4 s).
+
+    ``safe_start`` (default on): a drawn person whose episode has someone
+    else's recorded path within the radius sum of the start during the first
+    second is replaced by another draw among the remaining eligible people
+    (``info["spawn_redraws"]`` counts the redraws), so no episode is
+    unwinnable (:mod:`~sigp_torch.sim.unwinnable`); ``false`` gives the old
+    episodes. The replaced person's own track is ``layout.reference`` (the
+    ``human`` baseline row).
     """
 
     kind: ClassVar[str] = "replay"
@@ -412,6 +406,7 @@ class Replay(Scenario):
     start_clearance: float = 1.0  # nobody within this of the start at t=0
     time_limit_factor: float = 2.0
     min_time_limit: float = 10.0
+    safe_start: bool = True
 
     @property
     def reactive(self) -> bool:
@@ -513,166 +508,16 @@ BUILTIN_SCENARIOS: dict[str, dict[str, Any]] = {
 
 
 # ----------------------------------------------------------------------------
-# Loading
+# Loading (in scenario_loading.py) and the reactive-crowd scenarios (in
+# scenarios_reactive.py, which adds its kinds and built-ins to the registries
+# above when it is imported). Both imports stay at the end of this module.
 # ----------------------------------------------------------------------------
 
-
-def scenario_dir() -> Optional[Path]:
-    """``$SIGP_SCENARIO_DIR`` or the repository's ``configs/scenarios``."""
-    env = os.environ.get("SIGP_SCENARIO_DIR")
-    if env:
-        return Path(env)
-    d = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
-    return d if d.is_dir() else None
-
-
-def scenario_names() -> list[str]:
-    names = set(BUILTIN_SCENARIOS)
-    d = scenario_dir()
-    if d is not None:
-        names.update(p.stem for p in d.glob("*.yaml"))
-    return sorted(names)
-
-
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp).replace("typing.", ""))
-
-
-def _coerce(value: Any, tp: Any, key: str, source: str) -> Any:
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if origin is Union or (hasattr(types, "UnionType") and isinstance(tp, types.UnionType)):
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        if len(inner) == 1:
-            return _coerce(value, inner[0], key, source)
-        raise TypeError(f"unsupported type {tp}")  # pragma: no cover
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            raise ValueError(f"{source}: '{key}' must be a mapping, got {value!r}")
-        return _build(tp, value, source, prefix=key + ".")
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{source}: '{key}' must be a number, got {value!r}")
-        return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not (
-            isinstance(value, int) or (isinstance(value, float) and value.is_integer())
-        ):
-            raise ValueError(f"{source}: '{key}' must be an integer, got {value!r}")
-        return int(value)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ValueError(f"{source}: '{key}' must be true or false, got {value!r}")
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ValueError(f"{source}: '{key}' must be a string, got {value!r}")
-        return value
-    if origin is tuple:
-        if isinstance(value, str) or not isinstance(value, (list, tuple)):
-            raise ValueError(f"{source}: '{key}' must be a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0], f"{key}[{i}]", source) for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ValueError(f"{source}: '{key}' must have {len(args)} entries, got {value!r}")
-        return tuple(_coerce(v, a, f"{key}[{i}]", source) for i, (v, a) in enumerate(zip(value, args)))
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise ValueError(f"{source}: '{key}' must be a mapping, got {value!r}")
-        kt, vt = args
-        return {
-            _coerce(k, kt, f"{key} key", source): _coerce(v, vt, f"{key}.{k}", source)
-            for k, v in value.items()
-        }
-    raise TypeError(f"unsupported field type {_type_name(tp)} for '{key}'")  # pragma: no cover
-
-
-def _build(cls: type, data: dict[str, Any], source: str, prefix: str = "") -> Any:
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs = {}
-    for key, value in data.items():
-        if key not in fields:
-            raise ValueError(
-                f"{source}: unknown key '{prefix}{key}' for {cls.__name__} "
-                f"(valid keys: {', '.join(sorted(fields))})"
-            )
-        kwargs[key] = _coerce(value, hints[key], prefix + key, source)
-    return cls(**kwargs)
-
-
-def scenario_from_dict(data: dict[str, Any], *, name: str = "", source: str = "<dict>") -> Scenario:
-    """Build a scenario from a mapping with a ``kind`` key (and the kind's fields)."""
-    if not isinstance(data, dict):
-        raise ValueError(f"{source}: a scenario must be a mapping, got {type(data).__name__}")
-    data = dict(data)
-    kind = data.pop("kind", None)
-    if kind is None:
-        raise ValueError(f"{source}: missing key 'kind' (one of: {', '.join(SCENARIO_KINDS)})")
-    if kind not in SCENARIO_KINDS:
-        raise ValueError(f"{source}: unknown kind {kind!r} (valid: {', '.join(SCENARIO_KINDS)})")
-    data.setdefault("name", name or kind)
-    scenario = _build(SCENARIO_KINDS[kind], data, source)
-    scenario.validate()
-    return scenario
-
-
-def _set_nested(data: dict[str, Any], dotted: str, value: Any) -> None:
-    parts = dotted.split(".")
-    cur = data
-    for p in parts[:-1]:
-        nxt = cur.get(p)
-        if nxt is None:
-            nxt = {}
-            cur[p] = nxt
-        if not isinstance(nxt, dict):
-            raise ValueError(f"override '{dotted}': '{p}' is not a mapping")
-        cur = nxt
-    cur[parts[-1]] = value
-
-
-def apply_overrides(data: dict[str, Any], overrides: Optional[dict[str, Any]]) -> dict[str, Any]:
-    """Return a copy of the raw scenario mapping with dotted-key overrides set
-    (``{"robot.max_speed": 1.2, "num_humans": 10}``)."""
-    import copy
-
-    out = copy.deepcopy(data)
-    for k, v in (overrides or {}).items():
-        _set_nested(out, k, v)
-    return out
-
-
-def _read_yaml(path: Path) -> dict[str, Any]:
-    import yaml
-
-    with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh)
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: a scenario file must hold a mapping")
-    return data
-
-
-def load_scenario(name_or_path: Union[str, os.PathLike], overrides: Optional[dict[str, Any]] = None) -> Scenario:
-    """Load a scenario by name (``configs/scenarios/NAME.yaml`` or a built-in)
-    or from a YAML path, then apply dotted-key ``overrides``."""
-    text = str(name_or_path)
-    path: Optional[Path] = None
-    if text.endswith((".yaml", ".yml")) or os.sep in text:
-        path = Path(text)
-        if not path.is_file():
-            raise FileNotFoundError(f"scenario file not found: {path}")
-    else:
-        d = scenario_dir()
-        if d is not None and (d / f"{text}.yaml").is_file():
-            path = d / f"{text}.yaml"
-        elif text not in BUILTIN_SCENARIOS:
-            raise ValueError(f"unknown scenario {text!r}; valid: {', '.join(scenario_names())}")
-    if path is not None:
-        data, source, name = _read_yaml(path), str(path), path.stem
-    else:
-        data, source, name = BUILTIN_SCENARIOS[text], f"<builtin {text}>", text
-    return scenario_from_dict(apply_overrides(data, overrides), name=name, source=source)
+from .scenario_loading import (  # noqa: E402
+    apply_overrides,
+    load_scenario,
+    scenario_dir,
+    scenario_from_dict,
+    scenario_names,
+)
+from . import scenarios_reactive as _scenarios_reactive  # noqa: E402,F401

@@ -1,0 +1,297 @@
+"""Unwinnable episodes: layouts in which every planner must collide.
+
+An episode is *unwinnable* when no robot motion that respects the robot's
+maximum speed avoids a collision during the first ``horizon`` seconds
+(default 1 s), given where the other people are at the simulation's states
+``k * dt``, ``k = 0 .. K`` with ``K = floor(horizon / dt)``:
+
+* the people's positions are the recorded tracks (replay), or, for ORCA
+  crowds (scenarios without their own ``make_crowd``: circle/square
+  crossing, corridor), the crowd simulated *without* the robot, which is
+  exactly what the humans do in the invisible setting. In the visible
+  setting (humans avoid the robot) and for scenarios with their own crowd
+  (social force, goal changes) the people's motion depends on the robot or
+  on the crowd's random stream, so only an overlap at ``t = 0`` counts;
+* the simulation checks collisions at the states only (centre distance
+  ``<`` radius sum), and the robot's state ``k`` can be anywhere within
+  ``max_speed * dt`` of state ``k - 1``.
+
+The check (:func:`trapped_state`) first tests ``t = 0`` exactly. After that it
+propagates the set of collision-free reachable positions on a square grid
+(spacing ``resolution``, centred on the start) with a *relaxed* robot: a step
+may be ``2 e`` longer and a person ``e`` closer (``e = resolution / sqrt(2)``,
+the farthest any point is from its nearest grid point). Every real
+collision-free motion rounds to a relaxed grid motion, so an empty relaxed
+set proves the episode unwinnable; the flag can only miss layouts whose way
+out is narrower than about ``2 e`` (1.4 cm at the default resolution).
+
+:func:`check_layout` works on a sampled layout alone (no planner). It also
+reports whether the layout is *threatened*: someone's path comes within the
+radius sum of the robot's start within the horizon, so a robot that stays put
+collides. Unwinnable implies threatened; ``corridor`` and ``replay`` redraw
+threatened layouts (``reject_unwinnable``), which leaves none unwinnable.
+:func:`unwinnable_share` counts the flag over the layouts ``sigp simulate``
+would run (``python -m sigp_torch.sim.unwinnable --scenario corridor``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Optional, Sequence
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .scenarios import EpisodeLayout, Scenario
+
+__all__ = [
+    "ReachCheck",
+    "trapped_state",
+    "human_paths",
+    "check_layout",
+    "episode_layout",
+    "unwinnable_share",
+    "DEFAULT_HORIZON",
+]
+
+#: Seconds after the start within which a forced collision makes an episode unwinnable.
+DEFAULT_HORIZON = 1.0
+
+
+def _plain_orca(scenario) -> bool:
+    """The harness gives this scenario the plain ORCA crowd (:func:`.crowds.make_crowd`)."""
+    return getattr(scenario, "make_crowd", None) is None
+
+
+@dataclass(frozen=True)
+class ReachCheck:
+    """Result of :func:`check_layout`.
+
+    ``unwinnable``: every robot motion collides by ``time`` (seconds, a state
+    time). ``people``: indices (into the layout's people) of those whose bodies
+    can reach the robot at that state. ``reason``: one line, ``None`` when the
+    episode is winnable. ``threatened``: a robot that stays at its start
+    collides within the horizon (someone's path comes within the radius sum of
+    the start); ``unwinnable`` implies it, and its absence proves the episode
+    winnable (the spawn rule of ``corridor`` and ``replay``).
+    """
+
+    unwinnable: bool
+    time: Optional[float] = None
+    people: tuple[int, ...] = ()
+    reason: Optional[str] = None
+    threatened: bool = False
+
+
+def _positive(value: float, name: str, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+    return v
+
+
+def trapped_state(
+    robot_start: np.ndarray,
+    humans_pos: np.ndarray,
+    present: Optional[np.ndarray],
+    radius_sum: np.ndarray | float,
+    max_step: float,
+    resolution: float = 0.01,
+) -> Optional[tuple[int, tuple[int, ...]]]:
+    """First state at which every reachable robot position collides.
+
+    ``humans_pos (K + 1, n, 2)`` and ``present (K + 1, n)`` (None: all present)
+    give the people at states ``0 .. K``; ``radius_sum`` is the robot's radius
+    plus each person's; the robot moves at most ``max_step`` metres per state.
+    Returns ``(k, people)`` (people within reach at state ``k``), or ``None``
+    when some motion stays collision-free through state ``K``. See the module
+    docstring for the grid relaxation (sound: ``(k, ...)`` is a proof).
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    s = np.asarray(robot_start, float).reshape(-1)
+    if s.shape != (2,) or not np.all(np.isfinite(s)):
+        raise ValueError(f"robot_start must be a finite (2,) point, got {robot_start!r}")
+    hp = np.asarray(humans_pos, float)
+    if hp.ndim != 3 or hp.shape[2] != 2 or hp.shape[0] < 1:
+        raise ValueError(f"humans_pos must have shape (K + 1, n, 2), got {hp.shape}")
+    K1, n = hp.shape[0], hp.shape[1]
+    pr = np.ones((K1, n), bool) if present is None else np.asarray(present, bool)
+    if pr.shape != (K1, n):
+        raise ValueError(f"present must have shape {(K1, n)}, got {pr.shape}")
+    rs = np.broadcast_to(np.asarray(radius_sum, float), (n,)).copy() if n else np.zeros(0)
+    if np.any(~np.isfinite(rs)) or np.any(rs <= 0):
+        raise ValueError(f"radius_sum must be > 0, got {radius_sum!r}")
+    step = _positive(max_step, "max_step", allow_zero=True)
+    h = _positive(resolution, "resolution")
+    if n == 0:
+        return None
+    hp = np.where(pr[..., None], hp, 0.0)
+    if not np.all(np.isfinite(hp)):
+        raise ValueError("humans_pos must be finite where present")
+
+    d = np.linalg.norm(hp - s, axis=-1)  # (K + 1, n)
+    hit0 = pr[0] & (d[0] < rs)
+    if hit0.any():
+        return 0, tuple(int(i) for i in np.flatnonzero(hit0))
+    K = K1 - 1
+    if K == 0:
+        return None
+    e = h / math.sqrt(2.0)
+    reach = step * np.arange(K1) + e
+    near = pr & (d < rs[None, :] + reach[:, None])
+    if not near[1:].any():  # nobody can touch the reachable disc: staying put is safe
+        return None
+    m = int(math.ceil((K * step + e) / h)) + 1
+    offs = np.arange(-m, m + 1) * h
+    gx, gy = np.meshgrid(offs, offs, indexing="ij")
+    from_start = np.hypot(gx, gy)
+    cur = np.zeros(gx.shape, bool)
+    cur[m, m] = True  # the start itself is a grid point
+    relaxed_step = step + 2.0 * e
+    for k in range(1, K1):
+        nxt = distance_transform_edt(~cur) * h <= relaxed_step + 1e-12
+        nxt &= from_start <= k * step + e + 1e-12
+        for i in np.flatnonzero(near[k]):
+            nxt &= np.hypot(gx + (s[0] - hp[k, i, 0]), gy + (s[1] - hp[k, i, 1])) >= rs[i] - e
+        if not nxt.any():
+            return k, tuple(int(i) for i in np.flatnonzero(near[k]))
+        cur = nxt
+    return None
+
+
+def human_paths(scenario: "Scenario", layout: "EpisodeLayout", steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The people's positions ``(steps + 1, n, 2)`` and presence at states
+    ``0 .. steps`` when they ignore the robot: recorded tracks (replay) or the
+    ORCA crowd without the robot (the invisible setting's own simulation)."""
+    from .replay import track_positions
+
+    steps = int(steps)
+    if steps < 0:
+        raise ValueError(f"steps must be >= 0, got {steps}")
+    n = layout.num_humans
+    if layout.tracks is not None:
+        return track_positions(layout.tracks, np.arange(steps + 1) * scenario.dt)
+    if not _plain_orca(scenario):
+        raise ValueError(f"human_paths: scenario kind {scenario.kind!r} has no robot-independent crowd")
+    from .crowds import OrcaCrowd
+
+    crowd = OrcaCrowd(scenario, layout, visible=False)
+    pos = np.zeros((steps + 1, n, 2))
+    pos[0] = layout.human_starts
+    zero = np.zeros(2)
+    for k in range(steps):
+        crowd.step(k, layout.robot_start, zero, zero)
+        pos[k + 1] = crowd.pos
+    return pos, np.ones((steps + 1, n), bool)
+
+
+def check_layout(
+    scenario: "Scenario",
+    layout: "EpisodeLayout",
+    *,
+    visible: Optional[bool] = None,
+    horizon: float = DEFAULT_HORIZON,
+    resolution: float = 0.01,
+) -> ReachCheck:
+    """Is the episode ``layout`` of ``scenario`` unwinnable for every planner?
+
+    ``visible`` (default: the scenario's setting) matters for ORCA crowds
+    only: with a visible robot the humans react to it, so only an overlap at
+    ``t = 0`` counts. See the module docstring for the definition.
+    """
+    horizon = _positive(horizon, "horizon", allow_zero=True)
+    dt = float(scenario.dt)
+    visible = scenario.visible if visible is None else bool(visible)
+    robot_independent = layout.tracks is not None or (_plain_orca(scenario) and not visible)
+    K = int(math.floor(horizon / dt + 1e-9)) if robot_independent else 0
+    if K > 0:
+        pos, pr = human_paths(scenario, layout, K)
+    else:
+        n = layout.num_humans
+        pos, pr = np.asarray(layout.human_starts, float).reshape(1, n, 2), None
+        if layout.tracks is not None:
+            pos, pr = human_paths(scenario, layout, 0)
+    rr = float(scenario.robot.radius)
+    rsum = rr + np.asarray(layout.human_radii, float)
+    hit = trapped_state(layout.robot_start, pos, pr, rsum, float(scenario.robot.max_speed) * dt, resolution)
+    stay = np.linalg.norm(np.asarray(pos, float) - np.asarray(layout.robot_start, float), axis=-1) < rsum
+    threatened = bool(np.any(stay if pr is None else (stay & np.asarray(pr, bool))))
+    if hit is None:
+        return ReachCheck(False, threatened=threatened)
+    k, people = hit
+    t = k * dt
+    ids = layout.info.get("ped_ids")  # replay: the recording's ped ids
+    label = "ped" if ids is not None and len(ids) == layout.num_humans else "person"
+    names = [str(ids[i]) if label == "ped" else str(i) for i in people]
+    if k == 0:
+        d = float(np.min(np.linalg.norm(pos[0, list(people)] - layout.robot_start, axis=1)))
+        reason = f"{label} {names[0]} overlaps the robot at t=0 (centre distance {d:.2f} m)"
+    else:
+        reason = f"every robot motion collides by t={t:.2f} s ({label}s within reach: {', '.join(names)})"
+    return ReachCheck(True, t, people, reason, threatened=True)
+
+
+def episode_layout(scenario: "Scenario", seed: int) -> "EpisodeLayout":
+    """The layout :func:`~sigp_torch.sim.harness.run_episode` samples for ``seed``
+    (the first stream spawned from it)."""
+    layout_rng = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(2)[0])
+    return scenario.sample(layout_rng)
+
+
+def unwinnable_share(
+    scenario: "Scenario", episodes: int, seed: int = 0, *, visible: Optional[bool] = None
+) -> dict:
+    """Count unwinnable layouts among the ``episodes`` episodes of a run seeded
+    with ``seed`` (the same layouts as ``sigp simulate --seed``)."""
+    from .harness import episode_seed
+
+    if int(episodes) < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    flagged = []
+    threatened = 0
+    for i in range(int(episodes)):
+        chk = check_layout(scenario, episode_layout(scenario, episode_seed(seed, i)), visible=visible)
+        threatened += chk.threatened
+        if chk.unwinnable:
+            flagged.append((i, chk.reason))
+    n = int(episodes)
+    return {"episodes": n, "unwinnable": len(flagged), "share": len(flagged) / n,
+            "threatened": threatened, "threatened_share": threatened / n, "flagged": flagged}
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    from .cli import _parse_kv
+    from .scenarios import load_scenario
+
+    ap = argparse.ArgumentParser(prog="python -m sigp_torch.sim.unwinnable",
+                                 description="Share of unwinnable episode layouts of a scenario.")
+    ap.add_argument("--scenario", default="corridor")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
+    ap.add_argument("--data", "--data-dir", dest="data_dir", default=None, help="replay: data directory")
+    ap.add_argument("--visible", action=argparse.BooleanOptionalAction, default=None)
+    ap.add_argument("--list", action="store_true", help="print the flagged episodes")
+    args = ap.parse_args(argv)
+    over = _parse_kv(args.set, "--set")
+    if args.data_dir is not None:
+        over["data_dir"] = args.data_dir
+    scn = load_scenario(args.scenario, over)
+    res = unwinnable_share(scn, args.episodes, args.seed, visible=args.visible)
+    print(f"{scn.name}: {res['unwinnable']}/{res['episodes']} unwinnable ({100 * res['share']:.1f} %), "
+          f"{res['threatened']}/{res['episodes']} with someone reaching the robot's start in the first "
+          f"{DEFAULT_HORIZON:g} s ({100 * res['threatened_share']:.1f} %), seed {args.seed}")
+    if args.list:
+        for i, why in res["flagged"]:
+            print(f"  #{i}: {why}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
