@@ -48,6 +48,7 @@ from .controllers import EpisodeInfo, Observation, Plan, make_controller
 from .crowds import make_crowd
 from .metrics import EpisodeMetrics, aggregate, episode_metrics, path_ratio
 from .replay import human_episode, track_positions
+from ..resample import resample_history  # noqa: F401  (re-exported: sim.resample_history)
 from .scenarios import EpisodeLayout, Scenario
 
 __all__ = [
@@ -125,66 +126,6 @@ class EpisodeResult:
         if self.info:
             out["info"] = self.info
         return out
-
-
-# ----------------------------------------------------------------------------
-# Observation resampling
-# ----------------------------------------------------------------------------
-
-
-def resample_history(
-    log: np.ndarray,
-    ok: Optional[np.ndarray],
-    sim_dt: float,
-    now: int,
-    dt: float,
-    m: int,
-    *,
-    pad_first: bool = False,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Resample a fine-grained log at the controller's step times.
-
-    ``log (K, n, 2)`` holds entries at times ``j * sim_dt``, ``ok (K, n)``
-    whether entry ``j`` of agent ``i`` was measured (None: all). The ``m``
-    query times are ``now * sim_dt - (m - 1 - i) * dt``, ``i = 0 .. m - 1``.
-
-    At a query time between log entries ``j`` and ``j + 1`` (fraction ``a``),
-    the value is the linear interpolation when both are measured; otherwise the
-    nearer entry (``j`` when ``a <= 0.5``) when that one is measured; else it is
-    unmeasured. Query times before 0 are unmeasured, or with ``pad_first``
-    take entry 0 (the robot's padding). Unmeasured values are 0.
-
-    Returns ``values (n, m, 2)`` and ``mask (n, m)``.
-    """
-    log = np.asarray(log, float)
-    K, n = log.shape[0], log.shape[1]
-    ok = np.ones((K, n), bool) if ok is None else np.asarray(ok, bool)
-    t_now = now * sim_dt
-    q = t_now - (m - 1 - np.arange(m)) * dt
-    u = q / sim_dt
-    u = np.where(np.abs(u - np.round(u)) < 1e-6, np.round(u), u)
-    before = u < 0
-    if pad_first:
-        u = np.where(before, 0.0, u)
-    uc = np.clip(u, 0.0, now)
-    j0 = np.floor(uc).astype(int)
-    a = uc - j0
-    j1 = np.minimum(j0 + 1, now)
-    a = np.where(j1 == j0, 0.0, a)
-    v0, v1 = log[j0], log[j1]  # (m, n, 2)
-    o0, o1 = ok[j0], ok[j1]  # (m, n)
-    lin = (1 - a)[:, None, None] * v0 + a[:, None, None] * v1
-    exact = (a == 0)[:, None]
-    near_is_0 = (a <= 0.5)[:, None]
-    both = o0 & o1
-    near_ok = np.where(near_is_0, o0, o1)
-    near_val = np.where(near_is_0[..., None], v0, v1)
-    mask = np.where(exact, o0, both | near_ok)
-    val = np.where((exact | ~both)[..., None], np.where(exact[..., None], v0, near_val), lin)
-    if not pad_first:
-        mask = mask & ~before[:, None]
-    val = np.where(mask[..., None], val, 0.0)
-    return np.transpose(val, (1, 0, 2)), mask.T
 
 
 # ----------------------------------------------------------------------------
