@@ -89,12 +89,12 @@ class SIGPConfig:
     robot_flex_scales: Tuple[float, ...] = (0.25,)
     robot_goal_noise: float = 0.1
     robot_via_noise: float = 0.3
-    robot_progress_weight: float = 3.0
+    robot_progress_weight: float = 6.0
     overlap: str = "pointwise"
     pointwise_method: str = "table"
     overlap_substeps: int = 1
     interaction_weight: float = 2.0
-    safety_horizon: float = 1.2
+    safety_horizon: float = 1.6
     max_collision_prob: float = 0.05
     risk_weights: str = "prior"
     evasive_moves: Tuple[Tuple[float, float, float], ...] = (
