@@ -90,15 +90,15 @@ class CoreTerms(NamedTuple):
     robot: ``Bases`` ``(B, L + E, ...)`` (the first ``num_regular = L`` are the
     regular bases, the rest the evasive fallbacks, ``E = 0`` in training);
     peds: ``Bases`` ``(B, n, K, ...)``; log_lambda ``(B, L + E, n, K)`` =
-    ``beta log Lambda``; contact ``(B, L + E, n, K, H)``: per-step contact
-    probabilities over the safety window (``H = 0`` when it is off); valid
+    ``beta log Lambda``; log_free ``(B, L + E, n, K, H)``: per-step
+    ``log(1 - P(contact))`` over the safety window (``H = 0`` when it is off); valid
     ``(B, n)``: pedestrians with bases.
     """
 
     robot: Bases
     peds: Bases
     log_lambda: torch.Tensor
-    contact: torch.Tensor
+    log_free: torch.Tensor
     valid: torch.Tensor
     num_regular: int
 
@@ -215,15 +215,14 @@ def _pair_means(robot: Bases, peds: Bases) -> Tuple[torch.Tensor, torch.Tensor]:
 def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
                         risk_steps: int) -> Tuple[torch.Tensor, torch.Tensor]:
     """``log Lambda`` ``(B, L, n, K)`` of every robot and pedestrian basis (0 for
-    pedestrians not ``valid``) and the per-step contact probabilities of the
+    pedestrians not ``valid``) and the per-step ``log(1 - P(contact))`` of the
     first ``risk_steps`` steps ``(B, L, n, K, H)`` (``H = (risk_steps - 1)
     substeps + 1``, or 0; for overlap modes other than ``"pointwise"`` computed
     by the pointwise method, which the others do not have per step)."""
     h = 0 if risk_steps <= 0 else (risk_steps - 1) * s.overlap_substeps + 1
     if s.overlap == "pointwise":
         per = _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps)
-        contact = -torch.expm1(per[..., :h])
-        return per.sum(-1), contact
+        return per.sum(-1), per[..., :h]
     vmask = valid.unsqueeze(1).unsqueeze(-1).to(robot.mean.dtype)  # shape: (B, 1, n, 1)
     rm, pmn = _pair_means(robot, peds)
     if s.overlap == "paper-joint":
@@ -238,7 +237,7 @@ def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: B
     else:
         raise ValueError("unknown overlap mode '" + s.overlap + "'")
     if h > 0:
-        contact = -torch.expm1(_pointwise_sparse(p, s, robot, peds, valid, h))
+        contact = _pointwise_sparse(p, s, robot, peds, valid, h)
     else:
         contact = torch.zeros(list(lam.shape) + [0], dtype=lam.dtype, device=lam.device)
     return lam * vmask, contact
@@ -285,23 +284,30 @@ def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.T
 
 
 # -------------------------------------------------------------- selection
-def contact_risk(s: PlanSettings, terms: CoreTerms) -> torch.Tensor:
-    """Worst near-term probability of contact with anybody ``(B, L + E)``:
-    ``max_tau 1 - prod_i (1 - sum_k w_ik P_lik(tau))``, with ``w`` the prior
+def window_log_free(s: PlanSettings, terms: CoreTerms) -> torch.Tensor:
+    """``log P(no contact with anybody at step tau)`` ``(B, L + E, H)`` of each
+    robot basis over the safety window: ``sum_i log sum_k w_ik (1 - P_lik(tau))``
+    (people independent given the robot basis), computed in log space so that
+    it does not saturate where contact is near-certain. ``w``: the prior
     weights (``risk_weights="prior"``) or the weights conditioned on the robot
     basis (``"conditional"``: ``w_ik Lambda_lik^beta / sum_k'``)."""
-    c = terms.contact
-    if c.shape[-1] == 0:
-        return torch.zeros(c.shape[:2], dtype=c.dtype, device=c.device)
+    lf = terms.log_free
     if s.risk_weights == "conditional":
-        t = terms.peds.log_w.unsqueeze(1) + terms.log_lambda  # shape: (B, L, n, K)
-        w = torch.softmax(t, -1)
+        log_w = torch.log_softmax(terms.peds.log_w.unsqueeze(1) + terms.log_lambda, -1)  # shape: (B, L, n, K)
     else:
-        w = torch.exp(terms.peds.log_w).unsqueeze(1)  # shape: (B, 1, n, K)
-    per_ped = (w.unsqueeze(-1) * c).sum(-2).clamp(0.0, 1.0)  # shape: (B, L, n, H)
-    per_ped = per_ped * terms.valid.unsqueeze(1).unsqueeze(-1).to(c.dtype)
-    log_free = torch.log1p(-per_ped.clamp_max(1.0 - eps(c.dtype) ** 0.5)).sum(-2)  # shape: (B, L, H)
-    return (-torch.expm1(log_free)).amax(-1)
+        log_w = terms.peds.log_w.unsqueeze(1)  # shape: (B, 1, n, K)
+    per_ped = torch.logsumexp(log_w.unsqueeze(-1) + lf, -2)  # shape: (B, L, n, H)
+    per_ped = torch.where(terms.valid.unsqueeze(1).unsqueeze(-1), per_ped, torch.zeros_like(per_ped))
+    return per_ped.sum(-2).clamp_max(0.0)
+
+
+def contact_risk(s: PlanSettings, terms: CoreTerms) -> torch.Tensor:
+    """Worst near-term probability of contact with anybody ``(B, L + E)``:
+    ``max_tau 1 - prod_i (1 - sum_k w_ik P_lik(tau))`` (``window_log_free``)."""
+    lf = terms.log_free
+    if lf.shape[-1] == 0:
+        return torch.zeros(lf.shape[:2], dtype=lf.dtype, device=lf.device)
+    return -torch.expm1(window_log_free(s, terms).amin(-1))
 
 
 def allowed_bases(s: PlanSettings, terms: CoreTerms, per_robot: torch.Tensor
@@ -311,20 +317,25 @@ def allowed_bases(s: PlanSettings, terms: CoreTerms, per_robot: torch.Tensor
 
     Feasible: a regular basis whose risk is at most ``max_collision_prob``.
     If one is, the allowed set is the feasible regular bases (evasive bases
-    are never taken then). If none is, it is the single minimum-risk basis of
-    all (evasive ones included), ties (within 1e-3) broken by ``per_robot``.
+    are never taken then). If none is, it is the single safest basis of all
+    (evasive ones included): the highest log-probability of no contact over
+    the whole window, ``sum_tau window_log_free`` (unlike the worst step's
+    risk, it still ranks bases where contact is near-certain), ties (within
+    1e-6 nats) broken by ``per_robot``.
     """
     risk = contact_risk(s, terms)
     total = risk.shape[-1]
     regular = torch.arange(total, device=risk.device) < terms.num_regular  # shape: (L + E,)
-    if s.safety_steps <= 0:
+    if s.safety_steps <= 0 or terms.log_free.shape[-1] == 0:
         feas = regular.unsqueeze(0).expand(risk.shape)
+        safety = torch.zeros_like(risk)
     else:
         feas = (risk <= s.max_collision_prob) & regular
+        safety = window_log_free(s, terms).sum(-1)  # shape: (B, L + E)
     any_feas = feas.any(-1)  # shape: (B,)
     low = torch.full_like(per_robot, -1e30)
-    near_min = risk <= risk.amin(-1, keepdim=True) + 1e-3
-    fallback = torch.where(near_min, per_robot, low).argmax(-1)  # shape: (B,)
+    safest = safety >= safety.amax(-1, keepdim=True) - 1e-6
+    fallback = torch.where(safest, per_robot, low).argmax(-1)  # shape: (B,)
     one_hot = torch.arange(total, device=risk.device).unsqueeze(0) == fallback.unsqueeze(-1)
     allowed = torch.where(any_feas.unsqueeze(-1), feas, one_hot)
     return allowed, any_feas, risk

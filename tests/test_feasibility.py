@@ -66,6 +66,27 @@ def brute_force_risk(terms, radius, steps, weights="prior"):
     return out
 
 
+def brute_force_safety(terms, radius, steps):
+    """``sum_tau sum_i log sum_k w_ik P(|Delta| > radius)`` per robot basis (prior
+    weights), with scipy's survival function (accurate where contact is near-certain)."""
+    rm, rv = terms.robot.mean[0].numpy(), terms.robot.var[0].numpy()
+    pmn, pv = terms.peds.mean[0].numpy(), terms.peds.var[0].numpy()
+    lw = terms.peds.log_w[0].numpy()
+    out = np.zeros(rm.shape[0])
+    for l in range(rm.shape[0]):
+        total = 0.0
+        for tau in range(steps):
+            for i in range(pmn.shape[0]):
+                terms_k = []
+                for kk in range(pmn.shape[1]):
+                    s = rv[l, tau] + pv[i, kk, tau]
+                    g2 = float(((rm[l, tau] - pmn[i, kk, tau]) ** 2).sum())
+                    terms_k.append(lw[i, kk] + max(ncx2.logsf(radius ** 2 / s, 2, g2 / s), -100.0))
+                total += np.logaddexp.reduce(terms_k)
+        out[l] = total
+    return out
+
+
 @pytest.mark.parametrize("weights", ["prior", "conditional"])
 @pytest.mark.parametrize("offset", [1.2, 1.6, 2.4])
 def test_feasibility_equals_brute_force_contact_probabilities(weights, offset):
@@ -105,8 +126,9 @@ def test_star_argmax_over_the_feasible_set_equals_enumeration(offset):
 
     if feasible:
         cands = feasible
-    else:  # least risky of all bases, evasive included (ties within 1e-3 by score)
-        cands = [l for l in range(len(risk)) if risk[l] <= risk.min() + 1e-3]
+    else:  # the safest of all bases over the window, evasive included (near-ties by score)
+        safety = brute_force_safety(terms, cfg.contact_distance, planner.settings().safety_steps)
+        cands = [l for l in range(len(risk)) if safety[l] >= safety.max() - 1e-5]
     joint = [(alpha(l, ks), l) for l in cands for ks in itertools.product(range(lw_p.shape[1]), repeat=2)]
     best, best_l = max(joint)
     assert float(out.score) == pytest.approx(best, abs=1e-9)
@@ -130,10 +152,13 @@ def test_fallback_only_when_nothing_is_feasible():
     rh_, rg_, ph_, pm_ = check_scene(rh, torch.tensor([8.0, 0.0], dtype=torch.float64), wall, None,
                                      cfg.torch_dtype)[:4]
     with torch.no_grad():
-        risk = core.contact_risk(planner.settings(), planner.terms(rh_, rg_, ph_, pm_))[0]
-    assert float(out.risk) <= float(risk.min()) + 1e-3
-    assert float(risk[cfg.num_robot_bases:].min()) < float(risk[:cfg.num_robot_bases].min())  # evasion helps here
+        terms = planner.terms(rh_, rg_, ph_, pm_)
+        risk = core.contact_risk(planner.settings(), terms)[0]
+    safety = brute_force_safety(terms, cfg.contact_distance, planner.settings().safety_steps)
+    assert safety[int(out.robot_basis)] >= safety.max() - 1e-5  # the safest basis over the window
+    assert safety[cfg.num_robot_bases:].max() > safety[:cfg.num_robot_bases].max()  # evasion helps here
     assert int(out.robot_basis) >= cfg.num_robot_bases  # so an evasive basis is taken
+    assert float(out.risk) == pytest.approx(float(risk[int(out.robot_basis)]), abs=1e-9)
 
 
 @pytest.mark.parametrize("case", ["standing-ahead", "cut-in-side", "from-behind"])
@@ -150,12 +175,14 @@ def test_people_standing_cutting_in_and_from_behind(case):
     out = planner.plan(rh, goal, person)
     rh_, rg_, ph_, pm_ = check_scene(rh, goal, person, None, cfg.torch_dtype)[:4]
     with torch.no_grad():
-        risk = core.contact_risk(planner.settings(), planner.terms(rh_, rg_, ph_, pm_))[0]
+        terms = planner.terms(rh_, rg_, ph_, pm_)
+        risk = core.contact_risk(planner.settings(), terms)[0]
+        safety = core.window_log_free(planner.settings(), terms)[0].sum(-1)
     if bool(out.feasible):
         assert float(out.risk) <= cfg.max_collision_prob + 1e-12
         assert int(out.robot_basis) < cfg.num_robot_bases and float(out.velocity.norm()) > 0.1
     else:
-        assert float(out.risk) <= float(risk.min()) + 1e-3
+        assert float(safety[int(out.robot_basis)]) >= float(safety.max()) - 1e-6
     # the basis straight at the person (full speed, no lateral offset) would be riskier
     if case == "standing-ahead":
         assert bool(out.feasible)
@@ -220,7 +247,7 @@ def test_soft_plan_tends_to_plan():
         soft = planner.soft_plan(*scene, temperature=1e-4)
         assert torch.allclose(soft.velocity.detach(), hard.velocity, atol=1e-6)
         warm = planner.soft_plan(*scene, temperature=1.0)
-        assert float(warm.velocity.norm()) <= planner.config.max_speed + 1e-9
+        assert float(warm.velocity.detach().norm()) <= planner.config.max_speed + 1e-9
 
 
 def test_soft_plan_gradient_matches_finite_differences():
