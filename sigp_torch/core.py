@@ -317,11 +317,12 @@ def allowed_bases(s: PlanSettings, terms: CoreTerms, per_robot: torch.Tensor
 
     Feasible: a regular basis whose risk is at most ``max_collision_prob``.
     If one is, the allowed set is the feasible regular bases (evasive bases
-    are never taken then). If none is, it is the single safest basis of all
-    (evasive ones included): the highest log-probability of no contact over
-    the whole window, ``sum_tau window_log_free`` (unlike the worst step's
-    risk, it still ranks bases where contact is near-certain), ties (within
-    1e-6 nats) broken by ``per_robot``.
+    are never taken then). If none is, it is the single least risky basis of
+    all (evasive ones included): the lowest worst-step risk; among bases
+    within 1e-3 of it, the highest log-probability of no contact over the
+    whole window (``sum_tau window_log_free``, which still ranks bases where
+    the worst step's risk saturates at 1); remaining ties (within 1e-6 nats)
+    broken by ``per_robot``.
     """
     risk = contact_risk(s, terms)
     total = risk.shape[-1]
@@ -334,6 +335,8 @@ def allowed_bases(s: PlanSettings, terms: CoreTerms, per_robot: torch.Tensor
         safety = window_log_free(s, terms).sum(-1)  # shape: (B, L + E)
     any_feas = feas.any(-1)  # shape: (B,)
     low = torch.full_like(per_robot, -1e30)
+    least = risk <= risk.amin(-1, keepdim=True) + 1e-3
+    safety = torch.where(least, safety, low)
     safest = safety >= safety.amax(-1, keepdim=True) - 1e-6
     fallback = torch.where(safest, per_robot, low).argmax(-1)  # shape: (B,)
     one_hot = torch.arange(total, device=risk.device).unsqueeze(0) == fallback.unsqueeze(-1)

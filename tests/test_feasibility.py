@@ -128,7 +128,9 @@ def test_star_argmax_over_the_feasible_set_equals_enumeration(offset):
         cands = feasible
     else:  # the safest of all bases over the window, evasive included (near-ties by score)
         safety = brute_force_safety(terms, cfg.contact_distance, planner.settings().safety_steps)
-        cands = [l for l in range(len(risk)) if safety[l] >= safety.max() - 1e-5]
+        least = [l for l in range(len(risk)) if risk[l] <= risk.min() + 1e-3]
+        best_safety = max(safety[l] for l in least)
+        cands = [l for l in least if safety[l] >= best_safety - 1e-5]
     joint = [(alpha(l, ks), l) for l in cands for ks in itertools.product(range(lw_p.shape[1]), repeat=2)]
     best, best_l = max(joint)
     assert float(out.score) == pytest.approx(best, abs=1e-9)
@@ -155,7 +157,9 @@ def test_fallback_only_when_nothing_is_feasible():
         terms = planner.terms(rh_, rg_, ph_, pm_)
         risk = core.contact_risk(planner.settings(), terms)[0]
     safety = brute_force_safety(terms, cfg.contact_distance, planner.settings().safety_steps)
-    assert safety[int(out.robot_basis)] >= safety.max() - 1e-5  # the safest basis over the window
+    least = risk.numpy() <= float(risk.min()) + 1e-3  # the least risky bases at their worst step ...
+    assert bool(least[int(out.robot_basis)])
+    assert safety[int(out.robot_basis)] >= safety[least].max() - 1e-5  # ... and of those the safest over the window
     assert safety[cfg.num_robot_bases:].max() > safety[:cfg.num_robot_bases].max()  # evasion helps here
     assert int(out.robot_basis) >= cfg.num_robot_bases  # so an evasive basis is taken
     assert float(out.risk) == pytest.approx(float(risk[int(out.robot_basis)]), abs=1e-9)
@@ -182,7 +186,9 @@ def test_people_standing_cutting_in_and_from_behind(case):
         assert float(out.risk) <= cfg.max_collision_prob + 1e-12
         assert int(out.robot_basis) < cfg.num_robot_bases and float(out.velocity.norm()) > 0.1
     else:
-        assert float(safety[int(out.robot_basis)]) >= float(safety.max()) - 1e-6
+        least = risk <= risk.min() + 1e-3
+        assert bool(least[int(out.robot_basis)])
+        assert float(safety[int(out.robot_basis)]) >= float(safety[least].max()) - 1e-6
     # the basis straight at the person (full speed, no lateral offset) would be riskier
     if case == "standing-ahead":
         assert bool(out.feasible)
