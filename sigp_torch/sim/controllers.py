@@ -226,8 +226,10 @@ class OrcaController:
 
 SIGP_VARIANTS: dict[str, dict[str, Any]] = {
     "sigp": {},
-    # the paper as written: whole-trajectory overlap, 500 sampled joint bases, beta = 1
-    "sigp-paper": {"overlap": "paper-joint", "selection": "sampled", "interaction_weight": 1.0},
+    # the paper as written: whole-trajectory overlap, 500 sampled joint bases, beta = 1,
+    # no chance constraint (this project's addition) and so no evasive fallbacks
+    "sigp-paper": {"overlap": "paper-joint", "selection": "sampled", "interaction_weight": 1.0,
+                   "safety_horizon": 0.0},
     # one constant-velocity basis per person (the widest flexibility of the default set):
     # the robot's bases are scored against fixed predictions, nothing shapes the crowd's bases
     "predict-then-act": {"ped_intents": ((1.0, 0.0),), "ped_flex_scales": (0.3,)},
