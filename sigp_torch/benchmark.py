@@ -12,6 +12,7 @@ from typing import Dict, List, Optional
 
 import torch
 
+from . import core
 from .config import SIGPConfig
 from .planner import SIGPPlanner
 from .scenes import random_scene
@@ -58,6 +59,18 @@ def stage_profile(planner: SIGPPlanner, scene, repeats: int = 20) -> Dict[str, f
     return {k: 1e3 * v for k, v in stages.items()}
 
 
+def brute_force_objective(planner: SIGPPlanner, rh, rg, ph, pm) -> torch.Tensor:
+    """The best ``log alpha`` of one checked scene by enumerating every joint basis
+    whose robot basis the chance constraint allows (``core.allowed_bases``): the
+    objective the star selection maximises exactly."""
+    t = planner.terms(rh, rg, ph, pm)
+    best, _ = (t.peds.log_w.unsqueeze(1) + t.log_lambda).max(-1)
+    best = torch.where(t.valid.unsqueeze(1), best, torch.zeros_like(best))
+    allowed, _, _ = core.allowed_bases(planner.settings(), t, t.robot.log_w + best.sum(-1))
+    lw = torch.where(allowed, t.robot.log_w, torch.full_like(t.robot.log_w, -1e30))
+    return enumerate_full(lw[0], t.peds.log_w[0], t.log_lambda[0], None, t.valid[0])[2]
+
+
 def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int = 20,
                   brute_force_limit: float = 5e6, config: Optional[SIGPConfig] = None,
                   threads: int = 1, profile_n: int = 14, progress=None) -> Dict:
@@ -93,8 +106,7 @@ def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int =
                 rh, rg, ph, pm = check_scene(*sc, cfg.torch_dtype)[:4]
                 with torch.no_grad():
                     t0 = time.perf_counter()
-                    rb, pb, lam, valid = star.joint_terms(rh, rg, ph, pm)
-                    _, _, s = enumerate_full(rb.log_w[0], pb.log_w[0], lam[0], None, valid[0])
+                    s = brute_force_objective(star, rh, rg, ph, pm)
                     ts.append(time.perf_counter() - t0)
                 objective["brute-force"].append(float(s))
             rows.append({"n": n, "selection": "brute-force", "L": cfg.num_robot_bases, "K": cfg.num_ped_bases,
