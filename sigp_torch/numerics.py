@@ -3,7 +3,7 @@
 Every jitter, epsilon and floor used by the package lives here, so that the
 float32 and float64 paths differ only through this table.
 """
-from typing import List, Tuple
+from typing import Tuple
 
 import torch
 
@@ -43,25 +43,48 @@ def cholesky_jitter(matrix: torch.Tensor, traceable: bool = False) -> torch.Tens
     the same per-matrix result without Python branches; a matrix that never
     factorises then gives NaN, which the exported module's output check reports.
     """
-    c = matrix.shape[-1]
-    scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
-    eye = torch.eye(c, dtype=matrix.dtype, device=matrix.device)
-    base = jitter(matrix.dtype)
     first = 0 if matrix.dtype == torch.float64 else 1  # float64: no jitter where the matrix is PD
-    chol, info = torch.linalg.cholesky_ex(matrix + (_attempt_jitter(base, first) * scale)[..., None, None] * eye)
+    chol, info = torch.linalg.cholesky_ex(_jittered(matrix, first))
     ok = info == 0  # shape: (...)
-    for attempt in range(first + 1, 5):
-        if not traceable and bool(ok.all()):
-            break
-        c2, i2 = torch.linalg.cholesky_ex(matrix + (_attempt_jitter(base, attempt) * scale)[..., None, None] * eye)
-        take = (~ok) & (i2 == 0)
-        chol = torch.where(take[..., None, None], c2, chol)
-        ok = ok | take
     if traceable:
-        return torch.where(ok[..., None, None], chol, torch.full_like(chol, float("nan")))
+        if not torch.jit.is_scripting():
+            # torch.export: the retries only when some matrix needs them (torch.cond, no Python branch)
+            return torch.cond(ok.all(), _first_factor, _retried_factor, (matrix, chol, ok))
+        return _retried_factor(matrix, chol, ok)
+    for attempt in range(first + 1, 5):
+        if bool(ok.all()):
+            break
+        chol, ok = _retry(matrix, chol, ok, attempt)
     if not bool(ok.all()):
         raise ValueError("covariance is not positive definite even with jitter; check the kernel hyperparameters")
     return chol
+
+
+def _jittered(matrix: torch.Tensor, attempt: int) -> torch.Tensor:
+    """``matrix`` plus attempt ``attempt``'s jitter times its mean diagonal (at least 1)."""
+    scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
+    eye = torch.eye(matrix.shape[-1], dtype=matrix.dtype, device=matrix.device)
+    return matrix + (_attempt_jitter(jitter(matrix.dtype), attempt) * scale)[..., None, None] * eye
+
+
+def _retry(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor, attempt: int
+           ) -> Tuple[torch.Tensor, torch.Tensor]:
+    """Attempt ``attempt`` for the matrices not factorised yet (``ok`` False)."""
+    c2, i2 = torch.linalg.cholesky_ex(_jittered(matrix, attempt))
+    take = (~ok) & (i2 == 0)
+    return torch.where(take[..., None, None], c2, chol), ok | take
+
+
+def _first_factor(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor) -> torch.Tensor:
+    return chol.clone()
+
+
+def _retried_factor(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor) -> torch.Tensor:
+    """Every later attempt, each matrix keeping its first success; NaN where none succeeds."""
+    first = 0 if matrix.dtype == torch.float64 else 1
+    for attempt in range(first + 1, 5):
+        chol, ok = _retry(matrix, chol, ok, attempt)
+    return torch.where(ok[..., None, None], chol, torch.full_like(chol, float("nan")))
 
 
 def _attempt_jitter(base: float, attempt: int) -> float:
