@@ -39,9 +39,10 @@ def cholesky_jitter(matrix: torch.Tensor, traceable: bool = False) -> torch.Tens
     times the matrix's mean diagonal (at least 1), raised tenfold up to three
     times, each matrix taking the first attempt that factorises it; if one
     never does, a ``ValueError``. ``traceable=True`` (for ``torch.export``,
-    which cannot branch on tensor values) factorises every attempt and selects
-    the same per-matrix result without Python branches; a matrix that never
-    factorises then gives NaN, which the exported module's output check reports.
+    which cannot branch on tensor values in Python) runs the retries under
+    ``torch.cond`` (all of them, without Python branches, inside TorchScript)
+    and gives the same per-matrix result; a matrix that never factorises then
+    gives NaN, which the exported module's output check reports.
     """
     first = 0 if matrix.dtype == torch.float64 else 1  # float64: no jitter where the matrix is PD
     chol, info = torch.linalg.cholesky_ex(_jittered(matrix, first))
