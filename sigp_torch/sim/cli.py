@@ -225,7 +225,8 @@ def add_subcommands(subparsers) -> None:
                      help=f"comma-separated planners ({', '.join(planner_names())})")
     sim.add_argument("--episodes", type=int, default=10)
     sim.add_argument("--visible", action=argparse.BooleanOptionalAction, default=None,
-                     help="the humans see the robot and avoid it (ORCA crowds: as one of their agents; social-force crowds: it repels them; default: the scenario's setting)")
+                     help="the humans see the robot and avoid it (ORCA crowds: as one of their agents; "
+                     "social-force crowds: it repels them; default: the scenario's setting)")
     sim.add_argument("--plot", default=None, metavar="DIR", help="write trajectories.png and metrics.png")
     sim.add_argument("--plot-episodes", type=int, default=3, help="episodes per planner in the trajectory plot")
     sim.add_argument("--max-steps", type=int, default=None, help="cap on simulation steps per episode")
