@@ -5,8 +5,8 @@ kind: replay
 dt: 0.25
 time_limit: 60.0        # cap; the limit is max(min_time_limit, factor * recorded duration)
 human_radius: 0.3
-data_dir: null          # null: sigp_torch/data/eth_ucy/raw/all_data if present, else
-                        # /work/shared/data/eth_ucy/raw/all_data ($SIGP_ETH_UCY_DIR wins)
+data_dir: null          # null: the vendored sigp_torch/data/eth_ucy/raw/all_data
+                        # ($SIGP_ETH_UCY_DIR wins)
 files: ["*.txt"]        # glob patterns inside data_dir
 frame_step: 10.0        # frame ids per recorded step
 frame_dt: 0.4           # seconds per recorded step

@@ -375,8 +375,8 @@ class Replay(Scenario):
     ``duration`` the replaced person's recorded duration.
 
     ``data_dir``: any directory of ``frame ped x y`` files (``None``: the
-    vendored copy in ``sigp_torch/data/eth_ucy/raw/all_data``, else
-    ``/work/shared/data/eth_ucy/raw/all_data``; env ``SIGP_ETH_UCY_DIR`` wins).
+    vendored copy in ``sigp_torch/data/eth_ucy/raw/all_data``; env
+    ``SIGP_ETH_UCY_DIR`` wins).
     ``frame_dt_overrides`` maps a file stem to its true seconds per
     ``frame_step`` frame ids (biwi_eth's file runs 10/6 too fast at 0.4 s).
 
