@@ -61,13 +61,10 @@ def stage_profile(planner: SIGPPlanner, scene, repeats: int = 20) -> Dict[str, f
 
 def brute_force_objective(planner: SIGPPlanner, rh, rg, ph, pm) -> torch.Tensor:
     """The best ``log alpha`` of one checked scene by enumerating every joint basis
-    whose robot basis the chance constraint allows (``core.allowed_bases``): the
+    whose robot basis the chance constraint allows (``core.feasible_star``): the
     objective the star selection maximises exactly."""
     t = planner.terms(rh, rg, ph, pm)
-    best, _ = (t.peds.log_w.unsqueeze(1) + t.log_lambda).max(-1)
-    best = torch.where(t.valid.unsqueeze(1), best, torch.zeros_like(best))
-    allowed, _, _ = core.allowed_bases(planner.settings(), t, t.robot.log_w + best.sum(-1))
-    lw = torch.where(allowed, t.robot.log_w, torch.full_like(t.robot.log_w, -1e30))
+    lw = core.feasible_star(planner.settings(), t).restricted_log_w
     return enumerate_full(lw[0], t.peds.log_w[0], t.log_lambda[0], None, t.valid[0])[2]
 
 

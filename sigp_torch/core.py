@@ -26,7 +26,7 @@ from .bases import Bases, constant_velocity_estimate_hyper, evasive_bases_hyper,
     robot_bases_hyper
 from .overlap import _per_step, _reach_for, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps
 from .numerics import eps, safe_norm
-from .select import argmax_star, joint_score, logsumexp_star, select_sampled
+from .select import joint_score, logsumexp_star, select_sampled, star_pick, star_scores
 
 
 class PlannerParams(NamedTuple):
@@ -127,6 +127,14 @@ def pedestrian_inputs(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: t
     valid = pm.any(-1)  # shape: (B, n)
     current, endpoint = constant_velocity_estimate_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, s.traceable)
     return ph, pm, valid, current, endpoint
+
+
+def pedestrian_bases(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: torch.Tensor, goals: torch.Tensor,
+                     log_prior: torch.Tensor) -> Bases:
+    """Pedestrian bases ``(B, n, K, ...)`` from ``pedestrian_inputs``' history and mask
+    and the proposer's ``goals (B, n, I, 2)`` and ``log_prior (B, n, I)``."""
+    return pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
+                                  p.ped_log_flex_prior, log_prior, s.traceable)
 
 
 def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor,
@@ -270,8 +278,7 @@ def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.T
     and ``log_prior (B, n, I)``), ``beta log Lambda`` and the contact
     probabilities of the safety window; ``interaction=False`` gives zeros."""
     robot = robot_bases_all(p, s, rh, rg, with_evasive)
-    peds = pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
-                                  p.ped_log_flex_prior, log_prior, s.traceable)
+    peds = pedestrian_bases(p, s, ph, pm, goals, log_prior)
     num_regular = p.robot_speeds.shape[0] * p.robot_laterals.shape[0] * p.robot_flex.shape[0]
     if interaction:
         lam, contact = robot_crowd_overlap(p, s, robot, peds, valid, s.safety_steps)
@@ -355,6 +362,48 @@ def velocity_of(s: PlanSettings, rh: torch.Tensor, mean: torch.Tensor) -> torch.
     return vel * (s.max_speed / speed.clamp_min(s.max_speed))
 
 
+class FeasibleStar(NamedTuple):
+    """The star scores and the chance constraint of ``B`` scenes (``feasible_star``).
+
+    per_robot ``(B, L + E)``: best ``log alpha`` per robot basis (``select.star_scores``);
+    best_k ``(B, L + E, n)``: its pedestrian bases; allowed ``(B, L + E)``;
+    restricted_log_w ``(B, L + E)``: robot log-weights, ``-1e30`` where not allowed;
+    feasible ``(B,)``; risk ``(B, L + E)``.
+    """
+
+    per_robot: torch.Tensor
+    best_k: torch.Tensor
+    allowed: torch.Tensor
+    restricted_log_w: torch.Tensor
+    feasible: torch.Tensor
+    risk: torch.Tensor
+
+
+def feasible_star(s: PlanSettings, terms: CoreTerms) -> FeasibleStar:
+    """Star scores and the robot bases the chance constraint allows (``allowed_bases``),
+    computed once for every selection mode."""
+    per_robot, best_k = star_scores(terms.robot.log_w, terms.peds.log_w, terms.log_lambda, terms.valid)
+    allowed, feasible, risk = allowed_bases(s, terms, per_robot)
+    lw = terms.robot.log_w
+    return FeasibleStar(per_robot, best_k, allowed, torch.where(allowed, lw, torch.full_like(lw, -1e30)),
+                        feasible, risk)
+
+
+def regular_log_normaliser(terms: CoreTerms) -> torch.Tensor:
+    """Log-normaliser ``(B,)`` of the regular robot bases' star mixture."""
+    nreg = terms.num_regular
+    return logsumexp_star(terms.robot.log_w[:, :nreg], terms.peds.log_w, terms.log_lambda[:, :nreg],
+                          terms.valid)[0]
+
+
+def chosen_basis(s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, l_idx: torch.Tensor
+                 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Velocity ``(B, 2)``, mean ``(B, T, 2)`` and variances ``(B, T)`` of robot basis ``l_idx (B,)``."""
+    ar = torch.arange(rh.shape[0], device=rh.device)
+    mean = terms.robot.mean[ar, l_idx]  # shape: (B, T, 2)
+    return velocity_of(s, rh, mean), mean, terms.robot.var[ar, l_idx]
+
+
 def select_plan(s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, generator: Optional[torch.Generator]
                 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor,
                            torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -366,29 +415,21 @@ def select_plan(s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, generator: 
     bases' star mixture), feasible ``(B,)`` bool and the chosen basis's worst
     near-term contact probability ``(B,)``.
     """
-    robot = terms.robot
-    lw = robot.log_w
-    best, _ = (terms.peds.log_w.unsqueeze(1) + terms.log_lambda).max(-1)  # shape: (B, L + E, n)
-    best = torch.where(terms.valid.unsqueeze(1), best, torch.zeros_like(best))
-    per_robot = lw + best.sum(-1)
-    allowed, feasible, risk = allowed_bases(s, terms, per_robot)
-    masked_w = torch.where(allowed, lw, torch.full_like(lw, -1e30))
+    fs = feasible_star(s, terms)
     if s.selection == "sampled":
-        l_idx, k_idx, _ = select_sampled(masked_w, terms.peds.log_w, terms.log_lambda, s.num_samples, generator,
-                                         terms.valid)
-        score = joint_score(lw, terms.peds.log_w, terms.log_lambda, l_idx.unsqueeze(-1), k_idx.unsqueeze(-2),
-                            terms.valid).squeeze(-1)
+        l_idx, k_idx, _ = select_sampled(fs.restricted_log_w, terms.peds.log_w, terms.log_lambda, s.num_samples,
+                                         generator, terms.valid)
+        score = joint_score(terms.robot.log_w, terms.peds.log_w, terms.log_lambda, l_idx.unsqueeze(-1),
+                            k_idx.unsqueeze(-2), terms.valid).squeeze(-1)
     elif s.selection == "star":
-        l_idx, k_idx, score = argmax_star(masked_w, terms.peds.log_w, terms.log_lambda, terms.valid)
+        # an allowed basis's restricted score is its true score
+        l_idx, k_idx, score = star_pick(torch.where(fs.allowed, fs.per_robot, torch.full_like(fs.per_robot, -1e30)),
+                                        fs.best_k, terms.valid)
     else:
         raise ValueError("selection '" + s.selection + "' is not in the core (supported: 'star', 'sampled')")
-    nreg = terms.num_regular
-    log_z, _ = logsumexp_star(lw[:, :nreg], terms.peds.log_w, terms.log_lambda[:, :nreg], terms.valid)
-    ar = torch.arange(rh.shape[0], device=rh.device)
-    mean = robot.mean[ar, l_idx]  # shape: (B, T, 2)
-    var = robot.var[ar, l_idx]  # shape: (B, T)
-    vel = velocity_of(s, rh, mean)
-    return vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk[ar, l_idx]
+    vel, mean, var = chosen_basis(s, rh, terms, l_idx)
+    risk = torch.gather(fs.risk, 1, l_idx.unsqueeze(-1)).squeeze(-1)
+    return vel, mean, var, l_idx, k_idx, score, regular_log_normaliser(terms), fs.feasible, risk
 
 
 def soft_select(s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, temperature: float
@@ -404,10 +445,7 @@ def soft_select(s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, temperature
     per_ped = torch.logsumexp(t, -1)
     per_ped = torch.where(terms.valid.unsqueeze(1), per_ped, torch.zeros_like(per_ped))
     logits = terms.robot.log_w * inv_t + per_ped.sum(-1)  # shape: (B, L + E)
-    best, _ = (terms.peds.log_w.unsqueeze(1) + terms.log_lambda).max(-1)
-    best = torch.where(terms.valid.unsqueeze(1), best, torch.zeros_like(best))
-    allowed, _, _ = allowed_bases(s, terms, (terms.robot.log_w + best.sum(-1)).detach())
-    logits = torch.where(allowed, logits, torch.full_like(logits, -1e30))
+    logits = torch.where(feasible_star(s, terms).allowed, logits, torch.full_like(logits, -1e30))
     log_norm = torch.logsumexp(logits, -1)
     log_p = logits - log_norm.unsqueeze(-1)
     vel = velocity_of(s, rh, terms.robot.mean)  # shape: (B, L + E, 2)

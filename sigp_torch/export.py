@@ -131,15 +131,14 @@ class _PlannerCore(nn.Module):
             if f.name in self._buffers:
                 continue
             setattr(self, f.name, _plain(getattr(cfg, f.name)))
-        self.contact_distance = float(cfg.contact_distance)
         self.num_robot_bases = int(cfg.num_robot_bases)
         self.num_ped_bases = int(cfg.num_ped_bases)
         self.config_json = json.dumps(cfg.to_dict(), sort_keys=True)
         self.format = fmt
+        # every PlanSettings field as an attribute of the same name (``_settings`` reads them back)
         settings = core.settings_from_config(cfg, traceable=fmt == "export")
-        self.safety_steps = settings.safety_steps
-        self.ped_contact_distance = settings.ped_contact_distance
-        self.traceable = settings.traceable
+        for name in core.PlanSettings._fields:
+            setattr(self, name, getattr(settings, name))
 
     def _params(self) -> core.PlannerParams:
         return core.PlannerParams(self.robot_hyper, self.ped_hyper, self.robot_flex, self.ped_flex,

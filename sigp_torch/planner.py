@@ -9,13 +9,13 @@ import torch
 from torch import nn
 
 from . import core
-from .bases import Bases, HeuristicProposer, pedestrian_bases_hyper
+from .bases import Bases, HeuristicProposer
 from .config import SIGPConfig
 from .core import CoreTerms, PlannerParams, PlanSettings, settings_from_config
 from .kernels import TimeKernel
 from .numerics import inv_softplus
 from .overlap import noncollision_table
-from .select import coordinate_ascent, enumerate_full
+from .select import coordinate_ascent, enumerate_full, star_pick
 from .validate import check_scene
 
 
@@ -122,8 +122,7 @@ class SIGPPlanner(nn.Module):
         p, s = self.params(), self.settings()
         ph, pm, _, current, endpoint = core.pedestrian_inputs(p, s, history, mask)
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
-        return pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
-                                      p.ped_log_flex_prior, log_prior)
+        return core.pedestrian_bases(p, s, ph, pm, goals, log_prior)
 
     def robot_bases(self, history: torch.Tensor, goal: torch.Tensor, with_evasive: bool = False) -> Bases:
         """Bases ``(B, L, T, 2)`` of the robot from its history ``(B, m, 2)`` (``L + E`` with the evasive ones)."""
@@ -247,16 +246,14 @@ class SIGPPlanner(nn.Module):
         small, coordinate ascent from the star solution otherwise), over the
         robot bases the chance constraint allows."""
         cfg = self.config
-        robot, peds, log_lam, valid = terms.robot, terms.peds, terms.log_lambda, terms.valid
+        peds, log_lam, valid = terms.peds, terms.log_lambda, terms.valid
         lam_pp = cfg.interaction_weight * self.log_lambda_peds(peds)  # shape: (B, n, K, n, K)
-        vel0, _, _, l_star, k_star, _, log_z, feasible, _ = core.select_plan(s._replace(selection="star"), rh,
-                                                                                terms, None)
-        best, _ = (peds.log_w.unsqueeze(1) + log_lam).max(-1)
-        best = torch.where(valid.unsqueeze(1), best, torch.zeros_like(best))
-        allowed, _, risk_all = core.allowed_bases(s, terms, robot.log_w + best.sum(-1))
-        lw = torch.where(allowed, robot.log_w, torch.full_like(robot.log_w, -1e30))
+        fs = core.feasible_star(s, terms)
+        lw = fs.restricted_log_w
+        l_star, k_star, _ = star_pick(torch.where(fs.allowed, fs.per_robot, torch.full_like(lw, -1e30)),
+                                      fs.best_k, valid)
         ls, ks, ss, methods = [], [], [], []
-        big_l = int(allowed[0].numel())
+        big_l = lw.shape[-1]
         k = peds.log_w.shape[-1]
         for b in range(lw.shape[0]):
             n_act = int(valid[b].sum())
@@ -271,11 +268,9 @@ class SIGPPlanner(nn.Module):
             ks.append(k_b)
             ss.append(s_b)
         l_idx, k_idx, score = torch.stack(ls), torch.stack(ks), torch.stack(ss)
-        ar = torch.arange(rh.shape[0])
-        mean = robot.mean[ar, l_idx]
-        var = robot.var[ar, l_idx]
-        vel = core.velocity_of(s, rh, mean)
-        return vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk_all[ar, l_idx], methods
+        vel, mean, var = core.chosen_basis(s, rh, terms, l_idx)
+        risk = torch.gather(fs.risk, 1, l_idx.unsqueeze(-1)).squeeze(-1)
+        return vel, mean, var, l_idx, k_idx, score, core.regular_log_normaliser(terms), fs.feasible, risk, methods
 
     @classmethod
     def from_checkpoint(cls, path=None, crowd_only: bool = False, **config_changes) -> "SIGPPlanner":

@@ -31,6 +31,29 @@ def _masked_terms(log_w_peds: torch.Tensor, log_lambda: torch.Tensor,
     return terms, mask
 
 
+def star_scores(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_lambda: torch.Tensor,
+                ped_mask: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
+    """Per robot basis, the best ``log alpha`` of the star mixture ``(..., L)``
+    (``log w_l + sum_i max_k (log w_ik + log Lambda_lik)``) and the maximising
+    pedestrian bases ``(..., L, n)``. Shapes as ``argmax_star``."""
+    terms, mask = _masked_terms(log_w_peds, log_lambda, ped_mask)
+    best, best_k = terms.max(-1)  # shape: (..., L, n)
+    best = torch.where(mask.unsqueeze(-2), best, torch.zeros_like(best))
+    return log_w_robot + best.sum(-1), best_k
+
+
+def star_pick(per_robot: torch.Tensor, best_k: torch.Tensor, ped_mask: Optional[torch.Tensor] = None
+              ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The argmax from ``star_scores``: robot_index ``(...)``, ped_index
+    ``(..., n)`` (-1 where masked) and score ``(...)``."""
+    score, robot_index = per_robot.max(-1)
+    idx = robot_index.unsqueeze(-1).unsqueeze(-1).expand(robot_index.shape + (1, best_k.shape[-1]))
+    ped_index = torch.gather(best_k, -2, idx).squeeze(-2)  # shape: (..., n)
+    if ped_mask is not None:
+        ped_index = torch.where(ped_mask, ped_index, torch.full_like(ped_index, -1))
+    return robot_index, ped_index, score
+
+
 def argmax_star(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_lambda: torch.Tensor,
                 ped_mask: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Exact argmax of the star (robot-pedestrian) joint mixture.
@@ -45,15 +68,8 @@ def argmax_star(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_lambda:
         robot_index ``(...)`` int64, ped_index ``(..., n)`` int64 (-1 where
         masked), score ``(...)`` = ``log alpha`` of the chosen joint basis.
     """
-    terms, mask = _masked_terms(log_w_peds, log_lambda, ped_mask)
-    best, best_k = terms.max(-1)  # shape: (..., L, n)
-    best = torch.where(mask.unsqueeze(-2), best, torch.zeros_like(best))
-    per_robot = log_w_robot + best.sum(-1)  # shape: (..., L)
-    score, robot_index = per_robot.max(-1)
-    idx = robot_index.unsqueeze(-1).unsqueeze(-1).expand(robot_index.shape + (1, best_k.shape[-1]))
-    ped_index = torch.gather(best_k, -2, idx).squeeze(-2)  # shape: (..., n)
-    ped_index = torch.where(mask, ped_index, torch.full_like(ped_index, -1))
-    return robot_index, ped_index, score
+    per_robot, best_k = star_scores(log_w_robot, log_w_peds, log_lambda, ped_mask)
+    return star_pick(per_robot, best_k, ped_mask)
 
 
 def logsumexp_star(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_lambda: torch.Tensor,

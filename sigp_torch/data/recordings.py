@@ -182,12 +182,7 @@ class Recording:
 
 
 def _parse_int(token: str, what: str, where: str) -> int:
-    try:
-        value = float(token)
-    except ValueError:
-        raise ValueError(f"{where}: {what} {token!r} is not a number") from None
-    if not math.isfinite(value):
-        raise ValueError(f"{where}: {what} {token!r} is not finite")
+    value = _parse_float(token, what, where)
     if value != math.floor(value):
         raise ValueError(f"{where}: {what} {token!r} is not an integer")
     return int(value)
