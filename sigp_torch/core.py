@@ -331,15 +331,17 @@ def allowed_bases(s: PlanSettings, terms: CoreTerms, per_robot: torch.Tensor
     the worst step's risk saturates at 1); remaining ties (within 1e-6 nats)
     broken by ``per_robot``.
     """
-    risk = contact_risk(s, terms)
-    total = risk.shape[-1]
-    regular = torch.arange(total, device=risk.device) < terms.num_regular  # shape: (L + E,)
+    total = per_robot.shape[-1]
+    regular = torch.arange(total, device=per_robot.device) < terms.num_regular  # shape: (L + E,)
     if s.safety_steps <= 0 or terms.log_free.shape[-1] == 0:
+        risk = torch.zeros_like(per_robot)
         feas = regular.unsqueeze(0).expand(risk.shape)
         safety = torch.zeros_like(risk)
     else:
+        log_free = window_log_free(s, terms)  # shape: (B, L + E, H)
+        risk = -torch.expm1(log_free.amin(-1))  # as contact_risk
         feas = (risk <= s.max_collision_prob) & regular
-        safety = window_log_free(s, terms).sum(-1)  # shape: (B, L + E)
+        safety = log_free.sum(-1)  # shape: (B, L + E)
     any_feas = feas.any(-1)  # shape: (B,)
     low = torch.full_like(per_robot, -1e30)
     least = risk <= risk.amin(-1, keepdim=True) + 1e-3
