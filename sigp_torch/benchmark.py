@@ -45,7 +45,7 @@ def stage_profile(planner: SIGPPlanner, scene, repeats: int = 20) -> Dict[str, f
     stages: Dict[str, float] = {}
     with torch.no_grad():
         stages["validate"] = statistics.median(_times(lambda: check_scene(rh, rg, ph, pm, cfg.torch_dtype), repeats))
-        rh_, rg_, ph_, pm_, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)
+        rh_, rg_, ph_, pm_ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)[:4]
         stages["robot_bases"] = statistics.median(_times(lambda: planner.robot_bases(rh_, rg_), repeats))
         stages["ped_bases"] = statistics.median(_times(lambda: planner.pedestrian_bases(ph_, pm_), repeats))
         rb = planner.robot_bases(rh_, rg_)

@@ -17,8 +17,9 @@ side does not describe a robot).
 """
 import dataclasses
 import os
+import zipfile
 from pathlib import Path
-from typing import Any, Dict, Optional, Union
+from typing import Any, Dict, Optional, Tuple, Union
 
 import torch
 from torch import nn
@@ -26,6 +27,7 @@ from torch import nn
 from .bases import HeuristicProposer
 from .config import SIGPConfig
 from .planner import SIGPPlanner
+from .resources import bundled_file
 
 FORMAT = "sigp-torch/planner"
 VERSION = 1
@@ -44,19 +46,16 @@ CROWD_PREFIXES = ("ped_kernel.", "raw_ped_flex", "ped_flex_logits", "proposer.")
 def default_checkpoint_path() -> Path:
     """The shipped default checkpoint.
 
-    Looked up, in order: ``$SIGP_DEFAULT_CHECKPOINT``; ``checkpoints/default.pt``
-    inside the installed package (package data); ``checkpoints/default.pt`` at
-    the repository root (next to the ``sigp_torch`` folder).
+    ``$SIGP_DEFAULT_CHECKPOINT`` if set, else ``default.pt`` of the shipped
+    checkpoints (``sigp_torch.resources.bundled("checkpoints")``: the
+    repository's ``checkpoints/`` or the wheel's package data).
     """
     env = os.environ.get("SIGP_DEFAULT_CHECKPOINT")
-    candidates = [Path(env)] if env else []
-    here = Path(__file__).resolve().parent
-    candidates += [here / "checkpoints" / DEFAULT_NAME, here.parent / "checkpoints" / DEFAULT_NAME]
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise FileNotFoundError("no default sIGP checkpoint found; looked for: "
-                            + ", ".join(str(c) for c in candidates))
+    if env:
+        if not Path(env).is_file():
+            raise FileNotFoundError(f"$SIGP_DEFAULT_CHECKPOINT={env}: no such file")
+        return Path(env)
+    return bundled_file("checkpoints", DEFAULT_NAME)
 
 
 def proposer_spec(proposer: nn.Module) -> Dict[str, Any]:
@@ -108,31 +107,165 @@ def save_planner(planner: SIGPPlanner, path: PathLike, meta: Optional[Dict[str, 
     return path
 
 
+def _is_program(path: Path) -> bool:
+    """``path`` is a TorchScript archive or a torch.export program (zip files with code)."""
+    if not zipfile.is_zipfile(path):
+        return False
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return False
+    return any("/code/" in n or n.endswith("constants.pkl") or n.endswith("/models/model.json") for n in names)
+
+
+def _describe(path: Path) -> str:
+    """Why ``path`` could not be read as a checkpoint (never torch's advice to unpickle code)."""
+    if zipfile.is_zipfile(path):
+        try:
+            with zipfile.ZipFile(path) as z:
+                names = z.namelist()
+        except (zipfile.BadZipFile, OSError):
+            names = []
+        if any("/code/" in n or n.endswith("constants.pkl") for n in names):
+            return ("is an exported TorchScript planner (sigp export), not a checkpoint: "
+                    "load it with sigp_torch.export.load(path) or torch.jit.load(path)")
+        if any(n.endswith("/models/model.json") or "/archive_format" in n for n in names):
+            return ("is a torch.export program (sigp export --format export), not a checkpoint: "
+                    "load it with sigp_torch.export.load(path)")
+        return "is a torch file holding objects other than tensors and plain data (a checkpoint never pickles code)"
+    return "is not a torch checkpoint file (truncated, or another format)"
+
+
 def read_checkpoint(path: Optional[PathLike] = None) -> Dict[str, Any]:
-    """The checkpoint ``dict`` (``weights_only=True``); ``None`` or ``"default"``: the shipped default."""
+    """The checkpoint ``dict`` (``weights_only=True``), validated (``validate_checkpoint``);
+    ``None`` or ``"default"``: the shipped default. Every problem is a ``ValueError`` naming the
+    file and what is wrong (``FileNotFoundError`` for a missing file)."""
     p = default_checkpoint_path() if path is None or str(path) == "default" else Path(path)
-    data = torch.load(p, map_location="cpu", weights_only=True)
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ValueError(f"{p}: not a sigp-torch planner checkpoint (format {FORMAT!r})")
-    if int(data.get("version", 0)) > VERSION:
-        raise ValueError(f"{p}: checkpoint version {data.get('version')} is newer than this sigp-torch ({VERSION})")
+    if not p.is_file():
+        raise FileNotFoundError(f"checkpoint {p}: no such file")
+    if _is_program(p):  # torch.load would hand a TorchScript archive to torch.jit.load
+        raise ValueError(f"checkpoint {p}: {_describe(p)}")
+    try:
+        data = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - torch raises many types here; all mean "not a checkpoint"
+        raise ValueError(f"checkpoint {p}: {_describe(p)}") from None
+    validate_checkpoint(data, str(p))
     return data
 
 
+def _finite_tensor(key: str, v: Any, source: str) -> None:
+    if not isinstance(v, torch.Tensor):
+        raise ValueError(f"{source}: state_dict[{key!r}] is a {type(v).__name__}, not a tensor")
+    if not v.is_floating_point():
+        raise ValueError(f"{source}: state_dict[{key!r}] has dtype {v.dtype}, expected floating point")
+    if not bool(torch.isfinite(v).all()):
+        raise ValueError(f"{source}: state_dict[{key!r}] holds non-finite values (NaN or inf)")
+
+
+def _expected_shapes(cfg: SIGPConfig, spec: Dict[str, Any], source: str) -> Dict[str, Tuple[int, ...]]:
+    """The state_dict shapes of the planner ``cfg`` + ``spec`` describe, without building its proposer."""
+    name = spec.get("name")
+    if name == "heuristic":
+        proposer: Dict[str, Tuple[int, ...]] = {}
+    elif name == "learned":
+        from .proposer import LearnedProposer
+
+        kwargs = spec.get("kwargs", {})
+        if not isinstance(kwargs, dict):
+            raise ValueError(f"{source}: proposer kwargs must be a mapping")
+        for k, v in kwargs.items():
+            want = LearnedProposer.KWARG_TYPES.get(k)
+            if want is None:
+                raise ValueError(f"{source}: unknown proposer argument {k!r} (known: "
+                                 f"{', '.join(LearnedProposer.KWARG_TYPES)})")
+            ok = isinstance(v, bool) if want is bool else (isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                           and (want is float or isinstance(v, int)))
+            if not ok:
+                raise ValueError(f"{source}: proposer argument {k} must be {want.__name__}, got {v!r}")
+            limit = LearnedProposer.SIZE_LIMITS.get(k)
+            if limit is not None and not 1 <= v <= limit:
+                raise ValueError(f"{source}: proposer argument {k}={v} is outside 1..{limit}")
+        proposer = LearnedProposer.state_shapes(**kwargs)
+    else:
+        raise ValueError(f"{source}: unknown proposer {name!r} (known: 'heuristic', 'learned')")
+    shapes = {k: tuple(v.shape) for k, v in SIGPPlanner(cfg).state_dict().items() if not k.startswith("proposer.")}
+    shapes.update({"proposer." + k: v for k, v in proposer.items()})
+    return shapes
+
+
+#: softplus-constrained parameters (``raw_*``) must give values in this range (m, s, m/s^2 ...).
+POSITIVE_RANGE = (1e-6, 1e4)
+#: every other tensor's magnitude bound (logits, network weights).
+MAGNITUDE_LIMIT = 1e6
+
+
+def validate_checkpoint(data: Any, source: str = "checkpoint") -> SIGPConfig:
+    """Check a checkpoint ``dict`` before anything is built from it: format and
+    version, every config field's type and value, the proposer's declared sizes
+    (bounded, and equal to its tensors' shapes), and every tensor (present,
+    expected shape, finite, constrained values in range). Returns the config;
+    raises a ``ValueError`` naming ``source`` and the first problem."""
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ValueError(f"{source}: not a sigp-torch planner checkpoint (format {FORMAT!r})")
+    version = data.get("version", 0)
+    if not isinstance(version, int) or version > VERSION:
+        raise ValueError(f"{source}: checkpoint version {version!r} is newer than this sigp-torch ({VERSION})")
+    for key, kind in (("config", dict), ("proposer", dict), ("state_dict", dict)):
+        if not isinstance(data.get(key), kind):
+            raise ValueError(f"{source}: missing or malformed {key!r}")
+    if "meta" in data and not isinstance(data["meta"], dict):
+        raise ValueError(f"{source}: 'meta' must be a mapping")
+    try:
+        cfg = SIGPConfig.from_dict(data["config"])
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"{source}: bad config: {err}") from None
+    expected = _expected_shapes(cfg, data["proposer"], source)
+    state = data["state_dict"]
+    missing = sorted(set(expected) - set(state))
+    unexpected = sorted(set(state) - set(expected))
+    if missing or unexpected:
+        raise ValueError(f"{source}: state_dict does not fit its config: "
+                         + "; ".join(x for x in (f"missing {missing}" if missing else "",
+                                                 f"unexpected {unexpected}" if unexpected else "") if x))
+    for key, want in expected.items():
+        v = state[key]
+        _finite_tensor(key, v, source)
+        if tuple(v.shape) != tuple(want):
+            raise ValueError(f"{source}: state_dict[{key!r}] has shape {tuple(v.shape)}, its config "
+                             f"expects {tuple(want)}")
+        leaf = key.rsplit(".", 1)[-1]
+        if leaf.startswith("raw_"):
+            val = torch.nn.functional.softplus(v.double())
+            lo, hi = POSITIVE_RANGE
+            if bool(((val < lo) | (val > hi)).any()):
+                raise ValueError(f"{source}: state_dict[{key!r}] gives {leaf[4:]} = {val.flatten().tolist()}, "
+                                 f"outside [{lo:g}, {hi:g}]")
+        elif v.numel() and float(v.abs().max()) > MAGNITUDE_LIMIT:
+            raise ValueError(f"{source}: state_dict[{key!r}] holds values of magnitude "
+                             f"{float(v.abs().max()):.3g} (> {MAGNITUDE_LIMIT:g})")
+    return cfg
+
+
 def planner_from_dict(data: Dict[str, Any], **config_changes: Any) -> SIGPPlanner:
-    """Rebuild a planner from a checkpoint ``dict``; ``config_changes`` replace config fields
-    (parameters whose shape no longer fits are left at their defaults)."""
+    """Rebuild a planner from a checkpoint ``dict``; ``config_changes`` replace config fields.
+    A parameter the changed config no longer fits is an error naming it (never dropped)."""
     cfg = SIGPConfig.from_dict({**data["config"], **config_changes})
     planner = SIGPPlanner(cfg, proposer=build_proposer(data["proposer"], cfg))
     state = data["state_dict"]
     own = planner.state_dict()
-    if config_changes:
-        state = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
-        planner.load_state_dict(state, strict=False)
-    else:
-        missing, unexpected = planner.load_state_dict(state, strict=False)
-        if unexpected or [k for k in missing if k in dict(planner.named_parameters())]:
-            raise ValueError(f"checkpoint does not fit the planner: missing {missing}, unexpected {unexpected}")
+    params = dict(planner.named_parameters())
+    missing = sorted(k for k in own if k not in state and k in params)
+    unexpected = sorted(k for k in state if k not in own)
+    misfit = sorted(f"{k} {tuple(state[k].shape)} -> {tuple(own[k].shape)}" for k in state
+                    if k in own and own[k].shape != state[k].shape)
+    if missing or unexpected or misfit:
+        why = "; ".join(x for x in (f"missing {missing}" if missing else "",
+                                    f"unexpected {unexpected}" if unexpected else "",
+                                    f"shape changed: {', '.join(misfit)}" if misfit else "") if x)
+        hint = f" after the config changes {sorted(config_changes)}" if config_changes else ""
+        raise ValueError(f"checkpoint does not fit the planner{hint}: {why}")
+    planner.load_state_dict(state, strict=False)
     planner.to(cfg.torch_dtype)
     planner.eval()
     return planner

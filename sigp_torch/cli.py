@@ -4,11 +4,21 @@ import argparse
 import dataclasses
 import json
 import sys
+from pathlib import Path
 from typing import List, Optional
 
 import torch
 
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
+
+
+#: What ``score`` is, per selection mode (``sigp plan`` prints it).
+OBJECTIVES = {
+    "star": "log alpha of the star joint basis: log w_robot + sum_i log w_i + beta sum_i log Lambda(robot, i)",
+    "sampled": "log alpha (star objective) of the best of the sampled joint bases",
+    "full": "log alpha of the FULL joint objective, which adds the pedestrian-pedestrian terms "
+            "beta sum_{i<j} log Lambda(i, j) (not comparable with the star score)",
+}
 
 
 def _planner(args):
@@ -35,6 +45,7 @@ def cmd_plan(args) -> int:
               "ped_bases": out.ped_bases.tolist(), "score": float(out.score),
               "log_normaliser": float(out.log_normaliser), "method": out.method,
               "robot_mean": out.robot_mean.tolist(), "seconds": out.seconds,
+              "objective": OBJECTIVES[planner.config.selection],
               "config": {k: getattr(planner.config, k) for k in ("overlap", "selection", "pointwise_method")}}
     if args.json:
         print(json.dumps(result, indent=2))
@@ -43,6 +54,7 @@ def cmd_plan(args) -> int:
         print(f"velocity ({v[0]:+.3f}, {v[1]:+.3f}) m/s  robot basis {result['robot_basis']}  "
               f"pedestrian bases {result['ped_bases']}  score {result['score']:.3f}  [{result['method']}] "
               f"in {1e3 * out.seconds:.2f} ms")
+        print(f"score = {result['objective']}")
     return 0
 
 
@@ -57,6 +69,56 @@ def cmd_benchmark(args) -> int:
         print(json.dumps(result, indent=2))
     else:
         print(markdown(result))
+    return 0
+
+
+def _training_cli():
+    """The Lightning entry point: ``sigp_torch.training`` in an install, the repository's ``training``
+    in a source checkout (both are the repository's ``training/`` folder)."""
+    try:
+        from .training import cli as training_cli
+    except ImportError as err:
+        if "lightning" in str(err):
+            raise ValueError("training needs the train extra: pip install 'sigp-torch[train]'") from None
+        try:
+            from training import cli as training_cli  # type: ignore[no-redef]
+        except ImportError:
+            raise ValueError("the training code is not installed (sigp_torch.training is missing)") from None
+    return training_cli
+
+
+def resolve_config_args(argv: List[str]) -> List[str]:
+    """``--config NAME`` values that are not files but name a shipped config
+    (``train/base.yaml`` or ``configs/train/base.yaml``) become that file's path."""
+    from .resources import bundled
+
+    out = list(argv)
+    for i, a in enumerate(out):
+        value, prefix = None, ""
+        if a == "--config" and i + 1 < len(out):
+            continue
+        if i > 0 and out[i - 1] == "--config":
+            value = a
+        elif a.startswith("--config="):
+            value, prefix = a.split("=", 1)[1], "--config="
+        if value is None or Path(value).is_file():
+            continue
+        rel = value[len("configs/"):] if value.startswith("configs/") else value
+        try:
+            shipped = bundled("configs") / rel
+        except FileNotFoundError:
+            continue
+        if shipped.is_file():
+            out[i] = prefix + str(shipped)
+    return out
+
+
+def cmd_train(args) -> int:
+    rest = list(args.lightning_args)
+    if rest and rest[0] == "--":
+        rest = rest[1:]
+    training_cli = _training_cli()
+    training_cli.main(resolve_config_args(rest))
     return 0
 
 
@@ -84,7 +146,15 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     b.set_defaults(func=cmd_benchmark)
 
-    for module in ("sigp_torch.sim.cli", "sigp_torch.evaluate", "sigp_torch.export"):
+    t = sub.add_parser("train", help="fit the crowd model with Lightning (LightningCLI: fit/validate, --config)",
+                       description="Runs the LightningCLI of the training code with the remaining arguments, "
+                       "e.g. 'sigp train fit --config train/base.yaml --config train/zara1.yaml'. A --config "
+                       "that is not a file but names a shipped config (train/..., configs/train/...) is "
+                       "read from the installed package.")
+    t.add_argument("lightning_args", nargs=argparse.REMAINDER, help="arguments for LightningCLI")
+    t.set_defaults(func=cmd_train)
+
+    for module in ("sigp_torch.sim.cli", "sigp_torch.evaluate", "sigp_torch.export", "sigp_torch.convert"):
         try:
             mod = __import__(module, fromlist=["add_subcommands"])
         except ImportError:
@@ -99,8 +169,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ValueError as err:
-        print(f"sigp {args.command}: error: {err}", file=sys.stderr)
+    except (ValueError, OSError) as err:
+        # a user's mistake (bad value, missing or unreadable file): one line, exit code 2
+        msg = str(err).splitlines()[0] if str(err) else type(err).__name__
+        print(f"sigp {args.command}: error: {msg}", file=sys.stderr)
         return 2
 
 

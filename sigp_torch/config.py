@@ -191,8 +191,48 @@ class SIGPConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"SIGPConfig: unknown keys {unknown}; valid keys: {sorted(known)}")
-        def tup(v: Any) -> Any:
-            if isinstance(v, list):
-                return tuple(tup(x) for x in v)
-            return v
-        return cls(**{k: tup(v) for k, v in d.items()})
+        defaults = cls()
+        return cls(**{k: _typed(k, v, getattr(defaults, k)) for k, v in d.items()})
+
+
+def _typed(name: str, value: Any, default: Any) -> Any:
+    """``value`` for field ``name`` with the type of its ``default`` (lists become tuples);
+    a ``ValueError`` naming the field when the type is wrong."""
+    def bad(what: str) -> ValueError:
+        return ValueError(f"SIGPConfig.{name}: expected {what}, got {value!r} ({type(value).__name__})")
+
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise bad("true or false")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad("an integer")
+        return value
+    if isinstance(default, float):
+        if not number(value):
+            raise bad("a number")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise bad("a string")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise bad("a list")
+        nested = bool(default) and isinstance(default[0], tuple)
+        out = []
+        for item in value:
+            if nested:
+                if not isinstance(item, (list, tuple)) or not all(number(x) for x in item):
+                    raise bad("a list of lists of numbers")
+                out.append(tuple(float(x) for x in item))
+            else:
+                if not number(item):
+                    raise bad("a list of numbers")
+                out.append(float(item))
+        return tuple(out)
+    return value

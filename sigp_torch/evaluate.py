@@ -44,9 +44,10 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import torch
 
 from .config import SIGPConfig
-from .learn import (JointTerms, crowd_posterior, fan_intents, intent_ranking, joint_log_likelihood, joint_terms,
+from .learn import (JointTerms, bases_log_density, crowd_posterior, fan_intents, intent_ranking, joint_terms,
                     split_ego)
 from .planner import SIGPPlanner
+from .select import logsumexp_star
 
 #: Model names, in table order.
 LEARNED = "sIGP learned"
@@ -127,6 +128,52 @@ def no_interaction(terms: JointTerms) -> JointTerms:
     return terms._replace(log_lambda=torch.zeros_like(terms.log_lambda))
 
 
+def focal_split(batch: Dict[str, torch.Tensor], obs_len: int, dtype: torch.dtype
+                ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Ego ``(B, T, 2)``, crowd ``(B, n, T, 2)``, crowd mask ``(B, n, T)`` and
+    ``has_ego (B,)`` of focal windows (``choose_ego``; the focal agent is crowd
+    member 0). The dummy ego slot is added only if some window lacks an ego;
+    crowd members without an observed history step (they have no bases and
+    drop out of every term) are moved behind the others and the columns that
+    are empty in every window are cut, so the crowd is as small as the batch
+    allows (the results are unchanged up to the order of sums)."""
+    positions = batch["positions"].to(dtype)
+    mask, am = batch["mask"], batch["agent_mask"]
+    ego_index, has_ego = choose_ego(batch["complete"], am)
+    if not bool(has_ego.all()):
+        positions, mask, am = with_dummy_slot(positions, mask, am)
+    ego, crowd, cmask, _ = split_ego(positions, mask, am, ego_index)
+    seen = cmask[:, :, :obs_len].any(-1)  # shape: (B, n)
+    n = int(seen.sum(-1).max()) if seen.numel() else 0
+    if n < seen.shape[1]:
+        order = torch.sort((~seen).to(torch.int8), dim=-1, stable=True).indices[:, :n]  # seen first, in order
+        crowd = torch.gather(crowd, 1, order.view(order.shape + (1, 1)).expand(-1, -1, crowd.shape[2], 2))
+        cmask = torch.gather(cmask, 1, order.unsqueeze(-1).expand(-1, -1, cmask.shape[2]))
+    return ego, crowd, cmask, has_ego
+
+
+def joint_log_likelihoods(terms: JointTerms, log_lambdas: Sequence[torch.Tensor], robot_future: torch.Tensor,
+                          crowd_future: torch.Tensor, crowd_future_mask: torch.Tensor
+                          ) -> Tuple[List[torch.Tensor], torch.Tensor]:
+    """``learn.joint_log_likelihood`` of the same bases under several
+    ``log Lambda`` (each ``(B, L or 1, n, K)``), the basis densities computed
+    once. Returns the log-likelihoods ``[(B,)]`` and the count ``(B,)``."""
+    robot, peds, _, valid, has_robot = terms[:5]
+    log_n_r = bases_log_density(robot, terms.robot_flex, robot_future)  # shape: (B, L)
+    base_r = robot.log_w + log_n_r * has_robot.unsqueeze(-1).to(log_n_r.dtype)
+    fmask = crowd_future_mask & valid.unsqueeze(-1)
+    log_n_p = bases_log_density(peds, terms.ped_flex, crowd_future, fmask)  # shape: (B, n, K)
+    num_p = (peds.log_w + log_n_p).unsqueeze(-3)  # shape: (B, 1, n, K)
+    out = []
+    for lam in log_lambdas:
+        per_ped = torch.logsumexp(num_p + lam, -1)  # shape: (B, L or 1, n)
+        per_ped = torch.where(valid.unsqueeze(-2), per_ped, torch.zeros_like(per_ped))
+        log_z, _ = logsumexp_star(robot.log_w, peds.log_w, lam, valid)
+        out.append(torch.logsumexp(base_r + per_ped.sum(-1), -1) - log_z)
+    count = fmask.sum((-1, -2)).to(log_n_r.dtype) + has_robot.to(log_n_r.dtype) * robot_future.shape[-2]
+    return out, count
+
+
 @torch.no_grad()
 def evaluate_batch(planner: SIGPPlanner, batch: Dict[str, torch.Tensor], obs_len: int, top: int = 20,
                    interaction: bool = True, also_without_interaction: bool = False
@@ -137,31 +184,30 @@ def evaluate_batch(planner: SIGPPlanner, batch: Dict[str, torch.Tensor], obs_len
     (B, A)``, ``complete (B, A)``. Returns ``{variant: {metric: (B,)}}`` with
     variant ``"interaction"`` / ``"no_interaction"``; ``nll`` is per window
     (``-loglik / count``) and ``loglik`` / ``count`` are included for pooling.
+    The variants share the bases (and their densities of the true futures).
     """
     cfg = planner.config
-    dtype = cfg.torch_dtype
-    positions = batch["positions"].to(dtype)
-    ego_index, has_ego = choose_ego(batch["complete"], batch["agent_mask"])
-    pos, msk, am = with_dummy_slot(positions, batch["mask"], batch["agent_mask"])
-    ego, crowd, cmask, _ = split_ego(pos, msk, am, ego_index)
+    ego, crowd, cmask, has_ego = focal_split(batch, obs_len, cfg.torch_dtype)
     m_r = min(cfg.robot_history, obs_len)
     terms = joint_terms(planner, ego[:, obs_len - m_r:obs_len], ego[:, -1], crowd[:, :, :obs_len],
                         cmask[:, :, :obs_len], has_robot=has_ego, interaction=interaction)
-    variants = [("interaction" if interaction else "no_interaction", terms)]
+    lam = terms.log_lambda
+    variants = [("interaction" if interaction else "no_interaction", lam)]
     if also_without_interaction and interaction:
-        variants.append(("no_interaction", no_interaction(terms)))
+        variants.append(("no_interaction", torch.zeros_like(lam[:, :1])))
+    logliks, count = joint_log_likelihoods(terms, [v for _, v in variants], ego[:, obs_len:],
+                                           crowd[:, :, obs_len:], cmask[:, :, obs_len:])
     num_flex = planner.raw_ped_flex.shape[0]
     truth = crowd[:, 0, obs_len:]
     out = {}
-    for name, t in variants:
-        loglik, count = joint_log_likelihood(t, ego[:, obs_len:], crowd[:, :, obs_len:], cmask[:, :, obs_len:])
-        post = crowd_posterior(t)[:, 0]  # shape: (B, K) of the focal agent
-        lp, mu = intent_ranking(post, t.peds.mean[:, 0], num_flex)
+    for (name, lam_v), loglik in zip(variants, logliks):
+        post = crowd_posterior(terms._replace(log_lambda=lam_v))[:, 0]  # shape: (B, K) of the focal agent
+        lp, mu = intent_ranking(post, terms.peds.mean[:, 0], num_flex)
         met = displacement_metrics(mu, lp, truth, top)
         met["nll"] = -loglik / count
         met["loglik"] = loglik
         met["count"] = count
-        met["has_ego"] = has_ego.to(dtype)
+        met["has_ego"] = has_ego.to(cfg.torch_dtype)
         out[name] = met
     return out
 
@@ -184,27 +230,32 @@ def collate_focal(windows: Sequence[Any]) -> Dict[str, Any]:
 
 
 class _Acc:
-    """Per-scene accumulator of per-window metrics."""
+    """Per-window metrics of ``n`` windows (float64, by window index), pooled per scene."""
 
-    def __init__(self) -> None:
-        self.sums: Dict[str, Dict[str, Dict[str, float]]] = OrderedDict()
+    def __init__(self, scenes: Sequence[str]) -> None:
+        self.scenes = list(scenes)
+        self.values: Dict[str, Dict[str, torch.Tensor]] = OrderedDict()
 
-    def add(self, model: str, scenes: Sequence[str], met: Dict[str, torch.Tensor]) -> None:
-        per_model = self.sums.setdefault(model, OrderedDict())
-        for j, sc in enumerate(scenes):
-            d = per_model.setdefault(sc, {"n": 0.0})
-            d["n"] += 1.0
-            for k, v in met.items():
-                d[k] = d.get(k, 0.0) + float(v[j])
+    def add(self, model: str, index: torch.Tensor, met: Dict[str, torch.Tensor]) -> None:
+        per_model = self.values.setdefault(model, OrderedDict())
+        for k, v in met.items():
+            if k not in per_model:
+                per_model[k] = torch.full((len(self.scenes),), float("nan"), dtype=torch.float64)
+            per_model[k][index] = v.detach().to(torch.float64)
 
     def table(self) -> Dict[str, Dict[str, Dict[str, float]]]:
-        """``{model: {scene | "average": {metric: value, "windows": n}}}``."""
+        """``{model: {scene | "average": {metric: value, "windows": n}}}`` (scenes in order of appearance)."""
+        groups: Dict[str, List[int]] = OrderedDict()
+        for i, sc in enumerate(self.scenes):
+            groups.setdefault(sc, []).append(i)
+        index = {sc: torch.tensor(idx, dtype=torch.long) for sc, idx in groups.items()}
         res: Dict[str, Dict[str, Dict[str, float]]] = OrderedDict()
-        for model, per_scene in self.sums.items():
+        for model, vals in self.values.items():
             rows: Dict[str, Dict[str, float]] = OrderedDict()
-            for sc, d in per_scene.items():
-                n = d["n"]
-                row = {"windows": int(n)}
+            for sc, idx in index.items():
+                n = int(idx.numel())
+                d = {k: float(v[idx].sum()) for k, v in vals.items()}
+                row: Dict[str, float] = {"windows": n}
                 for k in ("ade", "fde", "min_ade", "min_fde"):
                     row[k] = d[k] / n
                 if "loglik" in d:
@@ -213,24 +264,36 @@ class _Acc:
                 rows[sc] = row
             avg: Dict[str, float] = {"windows": int(sum(r["windows"] for r in rows.values()))}
             for k in ("ade", "fde", "min_ade", "min_fde", "nll", "ego_share"):
-                vals = [r[k] for r in rows.values() if k in r]
-                if vals:
-                    avg[k] = sum(vals) / len(vals)
+                vals_k = [r[k] for r in rows.values() if k in r]
+                if vals_k:
+                    avg[k] = sum(vals_k) / len(vals_k)
             rows["average"] = avg
             res[model] = rows
         return res
 
 
+def batch_order(windows: Sequence[Any], obs_len: int) -> List[int]:
+    """Window indices in evaluation order: windows with an ego first, then by
+    their number of agents with an observed history step (the crowd size that
+    ``focal_split`` keeps), so that a batch is padded as little as possible."""
+    def key(i: int) -> Tuple[bool, int, int]:
+        w = windows[i]
+        return not bool(w.complete[1:].any()), int(w.mask[:, :obs_len].any(-1).sum()), i
+
+    return sorted(range(len(windows)), key=key)
+
+
 def evaluate_windows(windows: Sequence[Any], planner: SIGPPlanner, obs_len: int, *, top: int = 20,
-                     batch_size: int = 32, baselines: bool = True, progress: bool = True,
+                     batch_size: int = 16, baselines: bool = True, progress: bool = True,
                      untrained: Optional[SIGPPlanner] = None) -> Dict[str, Dict[str, Dict[str, float]]]:
     """Run the benchmark on focal ``windows`` (a sequence of ``Window``).
 
     Returns ``{model: {scene | "average": {metric: value}}}`` for the learned
     model and, with ``baselines``, the learned model without interaction, the
-    untrained heuristic sIGP and constant velocity (same windows).
+    untrained heuristic sIGP and constant velocity (same windows). Batches
+    are formed in ``batch_order`` (results do not depend on it).
     """
-    acc = _Acc()
+    acc = _Acc([w.scene for w in windows])
     heur = untrained if untrained is not None else (untrained_planner(planner.config) if baselines else None)
     n = len(windows)
     bar = None
@@ -241,17 +304,19 @@ def evaluate_windows(windows: Sequence[Any], planner: SIGPPlanner, obs_len: int,
             bar = tqdm(total=n, desc="evaluate", unit="win", file=sys.stderr)
         except ImportError:  # pragma: no cover
             bar = None
+    order = batch_order(windows, obs_len)
     for start in range(0, n, batch_size):
-        batch = collate_focal([windows[i] for i in range(start, min(n, start + batch_size))])
-        scenes = batch["scenes"]
+        chunk = order[start:start + batch_size]
+        idx = torch.tensor(chunk, dtype=torch.long)
+        batch = collate_focal([windows[i] for i in chunk])
         res = evaluate_batch(planner, batch, obs_len, top, interaction=True, also_without_interaction=baselines)
-        acc.add(LEARNED, scenes, res["interaction"])
+        acc.add(LEARNED, idx, res["interaction"])
         if baselines:
-            acc.add(NO_INTERACTION, scenes, res["no_interaction"])
-            acc.add(UNTRAINED, scenes, evaluate_batch(heur, batch, obs_len, top)["interaction"])
-            acc.add(CV, scenes, cv_batch(batch, obs_len))
+            acc.add(NO_INTERACTION, idx, res["no_interaction"])
+            acc.add(UNTRAINED, idx, evaluate_batch(heur, batch, obs_len, top)["interaction"])
+            acc.add(CV, idx, cv_batch(batch, obs_len))
         if bar is not None:
-            bar.update(len(scenes))
+            bar.update(len(chunk))
     if bar is not None:
         bar.close()
     return acc.table()
@@ -274,93 +339,40 @@ def markdown_table(results: Dict[str, Dict[str, Dict[str, float]]], top: int = 2
 # --------------------------------------------------------------------- plots
 
 
-@torch.no_grad()
 def plot_windows(windows: Sequence[Any], planner: SIGPPlanner, obs_len: int, out_dir: str, *,
                  count: int = 4, top: int = 20) -> List[Path]:
-    """Pictures of a few windows (the most crowded of each scene first):
-    observed histories, the focal agent's truth, its top predicted bases
-    (opacity ~ posterior), constant velocity and the ego. Returns the files."""
-    import matplotlib
+    """Pictures of a few windows (``evaluate_plots.plot_windows``; needs matplotlib)."""
+    from .evaluate_plots import plot_windows as plot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    by_scene: Dict[str, List[int]] = OrderedDict()
-    for i, w in enumerate(windows):
-        by_scene.setdefault(w.scene, []).append(i)
-    picks: List[int] = []
-    rank = 0
-    while len(picks) < count and any(len(v) > rank for v in by_scene.values()):
-        for sc, idx in by_scene.items():
-            if len(picks) >= count:
-                break
-            busy = sorted(idx, key=lambda j: (-int(windows[j].complete.sum()), j))
-            if len(busy) > rank * 7:
-                picks.append(busy[rank * 7])
-        rank += 1
-    files: List[Path] = []
-    num_flex = planner.raw_ped_flex.shape[0]
-    for j in picks:
-        w = windows[j]
-        batch = collate_focal([w])
-        cfg = planner.config
-        positions = batch["positions"].to(cfg.torch_dtype)
-        ego_index, has_ego = choose_ego(batch["complete"], batch["agent_mask"])
-        pos, msk, am = with_dummy_slot(positions, batch["mask"], batch["agent_mask"])
-        ego, crowd, cmask, _ = split_ego(pos, msk, am, ego_index)
-        m_r = min(cfg.robot_history, obs_len)
-        terms = joint_terms(planner, ego[:, obs_len - m_r:obs_len], ego[:, -1], crowd[:, :, :obs_len],
-                            cmask[:, :, :obs_len], has_robot=has_ego)
-        lp, mu = intent_ranking(crowd_posterior(terms)[0, 0], terms.peds.mean[0, 0], num_flex)
-        order = torch.argsort(lp, descending=True)[:top]
-        prob = torch.softmax(lp, -1)
-        fig, ax = plt.subplots(figsize=(6, 6))
-        p = w.positions.numpy()
-        mk = w.mask.numpy()
-        for a in range(1, w.num_agents):
-            sel = mk[a, :obs_len]
-            if sel.any():
-                ax.plot(p[a, :obs_len][sel, 0], p[a, :obs_len][sel, 1], "-", color="0.7", lw=1)
-                ax.plot(p[a, :obs_len][sel, 0][-1:], p[a, :obs_len][sel, 1][-1:], "o", color="0.7", ms=3)
-        if bool(has_ego[0]):
-            e = int(ego_index[0])
-            ax.plot(p[e, :obs_len, 0], p[e, :obs_len, 1], "k-", lw=1.5, label="ego history")
-            ax.plot(p[e, obs_len - 1:, 0], p[e, obs_len - 1:, 1], "k--", lw=1.2, label="ego future (goal known)")
-        for r, i in enumerate(order.tolist()):
-            m = mu[i].numpy()
-            ax.plot(m[:, 0], m[:, 1], "-", color="tab:red", lw=1.0 + (1.0 if r == 0 else 0.0),
-                    alpha=float(min(1.0, 0.15 + 3.0 * float(prob[i]))), label="sIGP bases" if r == 0 else None)
-        cv = constant_velocity(w.positions[0, :obs_len].double(), w.pred_len).numpy()
-        ax.plot(cv[:, 0], cv[:, 1], ":", color="tab:orange", lw=1.5, label="constant velocity")
-        ax.plot(p[0, :obs_len, 0], p[0, :obs_len, 1], "-", color="tab:blue", lw=2, label="observed")
-        ax.plot(p[0, obs_len - 1:, 0], p[0, obs_len - 1:, 1], "-", color="tab:green", lw=2, label="truth")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"{w.scene} ({Path(w.path).stem}) frame {w.start_frame}, ped {int(w.ped_ids[0])}")
-        ax.legend(fontsize=7, loc="best")
-        f = out / f"{w.scene}_{w.start_frame}_{int(w.ped_ids[0])}.png"
-        fig.savefig(f, dpi=110, bbox_inches="tight")
-        plt.close(fig)
-        files.append(f)
-    return files
+    return plot(windows, planner, obs_len, out_dir, count=count, top=top)
 
 
 # ----------------------------------------------------------------------- CLI
 
 
 def load_windows(data: Optional[str], split: Optional[str], obs: int, pred: int, max_neighbours: int,
-                 stride: int = 1) -> List[Any]:
-    """Focal windows of a folder of ``frame ped x y`` files, or of a LOO fold's test part."""
+                 stride: int = 1, bag: Optional[Any] = None) -> List[Any]:
+    """Focal windows of a folder of ``frame ped x y`` files, of a LOO fold's test part, or of
+    a robot recording (``bag``: a ``data.bags.BagSource``, e.g. from ``--bag FILE --topic T``)."""
     from .data import focal_windows, load_split
 
-    if (data is None) == (split is None):
-        raise ValueError("give exactly one of --data DIR and --split SCENE")
+    if sum(x is not None for x in (data, split, bag)) != 1:
+        raise ValueError("give exactly one of --data DIR, --split SCENE and --bag FILE")
     if split is not None:
         ds = load_split(split, "test", obs, pred, kind="focal", max_neighbours=max_neighbours, stride=stride)
     else:
-        ds = focal_windows(data, obs, pred, max_neighbours=max_neighbours, stride=stride)
+        ds = focal_windows(data if bag is None else bag.load(), obs, pred, max_neighbours=max_neighbours,
+                           stride=stride)
     return [ds[i] for i in range(len(ds))]
+
+
+def train_overlap_note(checkpoint: Optional[str], windows: Sequence[Any]) -> Optional[Dict[str, Any]]:
+    """``data.provenance.train_overlap`` of a checkpoint (``None``: the default)
+    and the files of ``windows``: ``None`` when they share no recording."""
+    from .checkpoint import read_checkpoint
+    from .data.provenance import train_overlap
+
+    return train_overlap(read_checkpoint(checkpoint).get("meta") or {}, sorted({w.path for w in windows}))
 
 
 def add_subcommands(subparsers) -> None:
@@ -381,13 +393,18 @@ def add_subcommands(subparsers) -> None:
     p.add_argument("--top", type=int, default=20, help="minADE/minFDE over this many most likely bases")
     p.add_argument("--max-neighbours", type=int, default=12, help="crowd size cap per window (nearest first)")
     p.add_argument("--stride", type=int, default=1, help="use every STRIDE-th start frame")
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--threads", type=int, default=None, help="torch threads")
+    p.add_argument("--batch-size", type=int, default=16, help="windows per batch (small batches stay in cache)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads (default 1: on busy shared cores more threads spin waiting for each "
+                        "other; 0: torch's default)")
     p.add_argument("--no-baselines", action="store_true", help="only the learned model")
     p.add_argument("--json", action="store_true", help="print JSON instead of the Markdown table")
     p.add_argument("--plot", default=None, metavar="DIR", help="write pictures of a few windows to DIR")
     p.add_argument("--plot-count", type=int, default=4)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from .data.bags import add_bag_arguments
+
+    add_bag_arguments(p)  # --bag FILE --topic T [--mapping FILE]: windows of a robot recording
     p.set_defaults(func=cmd_evaluate)
 
 
@@ -405,13 +422,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print("sigp evaluate: --obs must be >= 2", file=sys.stderr)
         return 2
     try:
-        windows = load_windows(args.data, args.split, args.obs, args.pred, args.max_neighbours, args.stride)
-    except (ValueError, KeyError, FileNotFoundError) as err:
-        print(f"sigp evaluate: {err}", file=sys.stderr)
+        from .data.bags import bag_source_from_args
+
+        windows = load_windows(args.data, args.split, args.obs, args.pred, args.max_neighbours, args.stride,
+                               bag=bag_source_from_args(args))
+    except (ValueError, KeyError, OSError) as err:
+        print(f"sigp evaluate: {str(err).splitlines()[0] if str(err) else type(err).__name__}", file=sys.stderr)
         return 2
     if not windows:
-        print("sigp evaluate: no complete windows in the data", file=sys.stderr)
+        print(f"sigp evaluate: no complete windows in the data (a window needs an agent observed at "
+              f"{args.obs + args.pred} consecutive steps)", file=sys.stderr)
         return 2
+    overlap = train_overlap_note(args.checkpoint, windows)
+    if overlap is not None:
+        print(f"sigp evaluate: {overlap['warning']}", file=sys.stderr)
     t0 = time.perf_counter()
     res = evaluate_windows(windows, planner, args.obs, top=args.top, batch_size=args.batch_size,
                            baselines=not args.no_baselines, progress=not args.no_progress)
@@ -419,7 +443,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"checkpoint": args.checkpoint or "default", "obs": args.obs, "pred": args.pred,
                           "top": args.top, "max_neighbours": args.max_neighbours, "seconds": secs,
-                          "results": res}, indent=2))
+                          "train_overlap": overlap, "results": res}, indent=2))
     else:
         print(markdown_table(res, args.top))
         print(f"\n{len(windows)} windows in {secs:.1f} s; ego = nearest neighbour observed over the whole "

@@ -80,6 +80,7 @@ from torch import nn
 
 from . import core
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
+from .robots import robot_command
 from .validate import _vals_str, check_tensors
 
 FORMATS = ("torchscript", "export")
@@ -131,6 +132,12 @@ class _PlannerCore(nn.Module):
             if f.name in self._buffers:
                 continue
             setattr(self, f.name, _plain(getattr(cfg, f.name)))
+        # the robot profile (``SIGPPlanner.for_robot``; none: a holonomic robot, no acceleration limit)
+        prof = getattr(planner, "profile", None)
+        self.robot_profile = prof.name if prof is not None else "none"
+        self.kinematics = prof.kinematics if prof is not None else "holonomic"
+        self.max_acceleration = float(prof.max_acceleration or 0.0) if prof is not None else 0.0
+        self.max_angular_speed = float(prof.max_angular_speed or 0.0) if prof is not None else 0.0
         self.num_robot_bases = int(cfg.num_robot_bases)
         self.num_ped_bases = int(cfg.num_ped_bases)
         self.config_json = json.dumps(cfg.to_dict(), sort_keys=True)
@@ -176,6 +183,9 @@ class ScriptedPlanner(_PlannerCore):
 
     def __init__(self, planner) -> None:
         super().__init__(planner, "torchscript")
+        # False: every call runs under no_grad (a robot needs no autograd graph); set
+        # ``module.differentiable = True`` after loading for gradients through the plan
+        self.differentiable = False
 
     def _checked_out(self, out: Out, rh: torch.Tensor, rg: torch.Tensor) -> Out:
         vel, mean, l_idx, k_idx, score, feasible, risk = out
@@ -192,19 +202,49 @@ class ScriptedPlanner(_PlannerCore):
         """Plan one step in one scene: ``(m_r, 2), (2,), (n, m, 2), (n, m) bool`` ->
         velocity ``(2,)``, robot_mean ``(T, 2)``, robot_basis ``()``, ped_bases ``(n,)``, score ``()``,
         feasible ``()`` bool, risk ``()``."""
-        rh, rg, ph, pm, _ = check_tensors(robot_history, robot_goal, peds_history, peds_mask, None,
-                                          self.robot_hyper.dtype, False)
-        vel, mean, l_idx, k_idx, score, feasible, risk = self._checked_out(self._plan(rh, rg, ph, pm), rh, rg)
+        if self.differentiable:
+            return self._one(self._planned(robot_history, robot_goal, peds_history, peds_mask, None, False))
+        return self._one(self._planned_no_grad(robot_history, robot_goal, peds_history, peds_mask, None, False))
+
+    def _planned_no_grad(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
+                         peds_mask: Optional[torch.Tensor], agent_mask: Optional[torch.Tensor], batched: bool
+                         ) -> Out:
+        # a separate method: TorchScript fails on a ``with`` block after an early return
+        with torch.no_grad():
+            out = self._planned(robot_history, robot_goal, peds_history, peds_mask, agent_mask, batched)
+        return out
+
+    def _one(self, out: Out) -> Out:
+        vel, mean, l_idx, k_idx, score, feasible, risk = out
         return vel[0], mean[0], l_idx[0], k_idx[0], score[0], feasible[0], risk[0]
+
+    def _planned(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
+                 peds_mask: Optional[torch.Tensor], agent_mask: Optional[torch.Tensor], batched: bool) -> Out:
+        # planned in the robot's local frame (origin subtracted in float64), the mean returned in the world's
+        dtype = self.robot_hyper.dtype
+        rh, rg, ph, pm, _, origin = check_tensors(robot_history, robot_goal, peds_history, peds_mask, agent_mask,
+                                                  dtype, batched, True, self.history)
+        vel, mean, l_idx, k_idx, score, feasible, risk = self._checked_out(self._plan(rh, rg, ph, pm), rh, rg)
+        mean = (mean.to(torch.float64) + origin.unsqueeze(1)).to(dtype)
+        return vel, mean, l_idx, k_idx, score, feasible, risk
+
+    @torch.jit.export
+    def command(self, velocity: torch.Tensor, robot_history: torch.Tensor,
+                robot_heading: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """The robot profile's command for a planned ``velocity`` (``robots.robot_command``):
+        ``(vx, vy)`` limited by ``max_acceleration``, or ``(v, omega)`` for a unicycle."""
+        return robot_command(velocity.to(self.robot_hyper.dtype), robot_history.to(self.robot_hyper.dtype),
+                             robot_heading, self.kinematics, self.max_speed, self.max_acceleration,
+                             self.max_angular_speed, self.dt)
 
     @torch.jit.export
     def plan_batch(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
                    peds_mask: Optional[torch.Tensor] = None, agent_mask: Optional[torch.Tensor] = None) -> Out:
         """``B`` scenes padded to ``n`` pedestrians: ``(B, m_r, 2), (B, 2), (B, n, m, 2),
         (B, n, m) bool, (B, n) bool`` -> the outputs of ``forward`` with a leading ``B``."""
-        rh, rg, ph, pm, _ = check_tensors(robot_history, robot_goal, peds_history, peds_mask, agent_mask,
-                                          self.robot_hyper.dtype, True)
-        return self._checked_out(self._plan(rh, rg, ph, pm), rh, rg)
+        if self.differentiable:
+            return self._planned(robot_history, robot_goal, peds_history, peds_mask, agent_mask, True)
+        return self._planned_no_grad(robot_history, robot_goal, peds_history, peds_mask, agent_mask, True)
 
 
 class ExportPlanner(_PlannerCore):
@@ -244,12 +284,15 @@ class ExportPlanner(_PlannerCore):
         dev = peds_history.device
         keep_r = torch.arange(self.robot_history, device=dev) + (m_r - self.robot_history)
         keep = torch.arange(self.history, device=dev) + (m - self.history)
-        rh = robot_history.index_select(0, keep_r).to(dtype).unsqueeze(0)
-        rg = robot_goal.to(dtype).unsqueeze(0)
-        ph = peds_history.index_select(1, keep).to(dtype).unsqueeze(0)
+        # the robot's local frame: the origin (its position now) subtracted in float64
+        origin = robot_history[-1].to(torch.float64)
+        rh = (robot_history.index_select(0, keep_r).to(torch.float64) - origin).to(dtype).unsqueeze(0)
+        rg = (robot_goal.to(torch.float64) - origin).to(dtype).unsqueeze(0)
+        ph = (peds_history.index_select(1, keep).to(torch.float64) - origin).to(dtype).unsqueeze(0)
         pm = peds_mask.index_select(1, keep).unsqueeze(0)
         ph = torch.where(pm.unsqueeze(-1), ph, torch.zeros_like(ph))
         vel, mean, l_idx, k_idx, score, feasible, risk = self._plan(rh, rg, ph, pm)
+        mean = (mean.to(torch.float64) + origin).to(dtype)
         torch._assert_async(torch.isfinite(vel).all() & torch.isfinite(mean).all() & torch.isfinite(score).all(),
                             "plan produced a non-finite velocity, robot_mean or score (please report this scene)")
         return vel[0], mean[0], l_idx[0], k_idx[0], score[0], feasible[0], risk[0]
@@ -323,34 +366,25 @@ from .parity import parity, parity_scene  # noqa: E402,F401  (sigp export --pari
 
 
 # --------------------------------------------------------------------- CLI
-def load_planner_for_export(checkpoint: Optional[str]):
-    """The planner to export: ``checkpoint.load_planner(checkpoint)``
-    (``None``: the shipped default). Until checkpoints exist in this build
-    (no ``sigp_torch.checkpoint``, or no shipped default file), no path gives
-    the untrained default planner ``SIGPPlanner(SIGPConfig())`` and a path is
-    an error."""
+def load_planner_for_export(checkpoint: Optional[str] = "default", robot: Optional[str] = None):
+    """The planner a robot runs: ``SIGPPlanner.for_robot(robot, checkpoint)``, the
+    robot profile ``robot`` (``None``: the default robot) with the crowd model of
+    ``checkpoint`` (``"default"``: the shipped one; ``"none"``/``None``: the
+    heuristic priors). A checkpoint's own robot side (fitted with a pedestrian as
+    the robot) is never exported."""
     from .planner import SIGPPlanner
 
-    try:
-        from .checkpoint import load_planner
-    except ModuleNotFoundError as err:
-        if err.name != __package__ + ".checkpoint":
-            raise
-        if checkpoint:
-            raise ValueError(f"--checkpoint {checkpoint}: checkpoints are not available in this build "
-                             f"(sigp_torch.checkpoint is missing)") from None
-        return SIGPPlanner(SIGPConfig())
-    if checkpoint:
-        return load_planner(checkpoint)
-    try:
-        return load_planner(None)
-    except FileNotFoundError as err:
-        print(f"sigp export: {err}; exporting the untrained default planner", file=sys.stderr)
-        return SIGPPlanner(SIGPConfig())
+    ckpt = None if checkpoint is None or str(checkpoint).lower() in ("none", "heuristic") else str(checkpoint)
+    return SIGPPlanner.for_robot(robot, checkpoint=ckpt)
 
 
 def _configure(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("--checkpoint", help="planner checkpoint (default: the shipped default planner)")
+    parser.add_argument("--checkpoint", default="default",
+                        help="crowd model: a checkpoint file, 'default' (the shipped one, the default) or 'none' "
+                             "(heuristic priors)")
+    parser.add_argument("--robot", default=None, metavar="PROFILE",
+                        help="robot profile: a shipped name (configs/robots: default, differential_drive, "
+                             "large_omni) or a YAML file; default: the default robot")
     parser.add_argument("--out", help="output file (.pt for torchscript, .pt2 for export)")
     parser.add_argument("--format", choices=FORMATS, default="torchscript")
     parser.add_argument("--overlap", choices=OVERLAP_MODES, help="override the checkpoint's overlap mode")
@@ -375,8 +409,12 @@ def add_subcommands(subparsers) -> None:
 def cmd_export(args) -> int:
     if not args.out and not args.parity:
         raise ValueError("give --out FILE (and/or --parity N)")
+    if args.out:  # before loading and scripting: an unwritable --out is a one-line error (exit 2)
+        from .output_paths import check_output_file
+
+        check_output_file(args.out, "--out")  # OutputPathError is a ValueError
     try:
-        planner = load_planner_for_export(args.checkpoint)
+        planner = load_planner_for_export(args.checkpoint, args.robot)
     except OSError as err:
         raise ValueError(f"--checkpoint {args.checkpoint}: {err}") from None
     changes = {k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)}
@@ -391,7 +429,9 @@ def cmd_export(args) -> int:
             save(planner, path, args.format)
             cfg = planner.config
             print(f"exported ({args.format}) to {path} in {time.perf_counter() - t0:.1f} s "
-                  f"[overlap {cfg.overlap}/{cfg.pointwise_method}, selection {cfg.selection}]", file=sys.stderr)
+                  f"[robot {planner.profile.name}: radius {cfg.robot_radius} m, max speed {cfg.max_speed} m/s, "
+                  f"margin {cfg.safety_margin} m; crowd model {args.checkpoint}; overlap "
+                  f"{cfg.overlap}/{cfg.pointwise_method}, selection {cfg.selection}]", file=sys.stderr)
             if not args.parity:
                 return 0
             module = load(path)

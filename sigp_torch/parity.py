@@ -74,7 +74,8 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
     """Compare ``module`` (exported) with ``planner.plan`` on random scenes.
 
     Returns a dict: scenes, mismatches (list of descriptions, first 10),
-    max relative errors of velocity / robot_mean / score, ok. With
+    max relative errors of velocity / robot_mean / score / risk (and of the
+    robot profile's ``command`` where both have one), ok. With
     ``fixed_history`` the histories have at least ``history`` /
     ``robot_history`` steps (what ``torch.export`` programs accept).
     """
@@ -117,6 +118,12 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
             worst[name] = max(worst[name], err)
             if not ok:
                 why.append(f"{name} rel. error {err:.3g}")
+        ref_cmd = getattr(ref, "command", None)
+        if ref_cmd is not None and hasattr(module, "command"):
+            ok, err = _close(module.command(vel, rh, None), ref_cmd, rtol)
+            worst["command"] = max(worst.get("command", 0.0), err)
+            if not ok:
+                why.append(f"command rel. error {err:.3g}")
         if why:
             n_bad += 1
             if len(bad) < 10:

@@ -1,6 +1,8 @@
 """``SIGPPlanner``: observations -> bases -> log-overlap -> selection -> action."""
 import copy
 import dataclasses
+import math
+import warnings
 import time
 from dataclasses import dataclass
 from typing import Optional, Tuple
@@ -33,7 +35,11 @@ class PlanOutput:
     time of the plan; feasible ``()`` bool: a regular basis met the chance
     constraint (else the robot took the least risky basis, possibly evasive);
     risk ``()``: the chosen basis's worst contact probability over the safety
-    window (0 when the constraint is off).
+    window (0 when the constraint is off); origin ``(2,)`` float64: the
+    robot's position, which the plan was computed relative to (every input
+    is shifted by it in float64 first, so map-scale coordinates plan like
+    the same scene at the origin); command: ``(2,)`` ``(v, omega)`` for a
+    unicycle robot (``SIGPPlanner.for_robot``), else None.
     """
 
     velocity: torch.Tensor
@@ -47,13 +53,36 @@ class PlanOutput:
     seconds: float = 0.0
     feasible: Optional[torch.Tensor] = None
     risk: Optional[torch.Tensor] = None
+    origin: Optional[torch.Tensor] = None
+    command: Optional[torch.Tensor] = None
 
     def squeeze0(self) -> "PlanOutput":
         """The single scene of a batch of one."""
+        def first(t: Optional[torch.Tensor]) -> Optional[torch.Tensor]:
+            return None if t is None else t[0]
+
         return PlanOutput(self.velocity[0], self.robot_mean[0], self.robot_var[0], self.robot_basis[0],
                           self.ped_bases[0], self.score[0], self.log_normaliser[0], self.method, self.seconds,
-                          None if self.feasible is None else self.feasible[0],
-                          None if self.risk is None else self.risk[0])
+                          first(self.feasible), first(self.risk), first(self.origin), first(self.command))
+
+
+def _check_spacing(history_dt: Optional[float], dt: float) -> None:
+    """Warn when the caller's history spacing is not the planner's step."""
+    if history_dt is None:
+        return
+    if not (isinstance(history_dt, (int, float)) and math.isfinite(history_dt) and history_dt > 0):
+        raise ValueError(f"history_dt: must be a number of seconds > 0, got {history_dt!r}")
+    if abs(history_dt - dt) > 0.1 * dt:
+        warnings.warn(f"history_dt={history_dt:g} s differs from the planner's step config.dt={dt:g} s by more "
+                      f"than 10%: the planner reads the histories as {dt:g} s apart (velocities "
+                      f"{dt / history_dt:.2g}x off); resample them first (sigp_torch.tracks.TrackBuffer)",
+                      stacklevel=3)
+
+
+def _to_world(mean: torch.Tensor, origin: torch.Tensor) -> torch.Tensor:
+    """A mean ``(B, T, 2)`` planned in the robot's local frame, in the world frame
+    (added in float64, returned in the mean's dtype)."""
+    return (mean.to(torch.float64) + origin.unsqueeze(1)).to(mean.dtype)
 
 
 class SIGPPlanner(nn.Module):
@@ -162,8 +191,24 @@ class SIGPPlanner(nn.Module):
         return t.robot, t.peds, t.log_lambda, t.valid
 
     # ------------------------------------------------------------- inference
+    def warmup(self) -> float:
+        """Pay the first call's one-off costs now (the overlap table is built and
+        cached per dtype and device, torch's kernels are loaded): one plan of a
+        small scene. Returns the seconds it took; call it before the robot moves,
+        so that the first real ``plan()`` costs what every later one does."""
+        start = time.perf_counter()
+        dt = self.config.torch_dtype
+        m, m_r = self.config.history, self.config.robot_history
+        t = torch.arange(m_r, dtype=dt).unsqueeze(-1) * self.config.dt
+        robot = torch.cat((torch.zeros_like(t), t), -1)
+        peds = torch.stack([torch.tensor([[1.0, 3.0 - 0.4 * j] for j in range(m)], dtype=dt)] * 2)
+        peds[1, :, 0] = -1.0
+        self.plan(robot, torch.tensor([0.0, 5.0], dtype=dt), peds)
+        return time.perf_counter() - start
+
     @torch.no_grad()
-    def plan(self, robot_history, robot_goal, peds_history, peds_mask=None) -> PlanOutput:
+    def plan(self, robot_history, robot_goal, peds_history, peds_mask=None, robot_heading=None,
+             history_dt: Optional[float] = None) -> PlanOutput:
         """Plan one step in one scene.
 
         Args:
@@ -173,32 +218,48 @@ class SIGPPlanner(nn.Module):
             peds_history: ``(n, m, 2)`` pedestrians' past positions, aligned
                 so that the last column is "now"; ``n`` may be 0.
             peds_mask: ``(n, m)`` bool, True where observed (default: all).
+            robot_heading: ``()`` rad, a unicycle robot's heading (planners
+                from ``for_robot``; default: the direction of its last move).
+            history_dt: the spacing (s) of the histories given, if known: a
+                warning when it differs from ``config.dt`` by more than 10%.
 
         Returns:
             ``PlanOutput`` without batch dims. Runs without gradients; see
             ``soft_plan`` for the differentiable plan.
         """
-        out = self.plan_batch(robot_history, robot_goal, peds_history, peds_mask, _batched=False)
-        return out.squeeze0()
+        out = self.plan_batch(robot_history, robot_goal, peds_history, peds_mask, _batched=False,
+                              history_dt=history_dt).squeeze0()
+        if getattr(self, "profile", None) is not None:
+            rh = check_scene(robot_history, robot_goal, peds_history, peds_mask, self.config.torch_dtype,
+                             local=True, history=self.config.history)[0][0]
+            out.command = self.command(out.velocity, rh, robot_heading)
+        return out
 
     @torch.no_grad()
     def plan_batch(self, robot_history, robot_goal, peds_history, peds_mask=None, agent_mask=None,
-                   _batched: bool = True) -> PlanOutput:
+                   _batched: bool = True, history_dt: Optional[float] = None) -> PlanOutput:
         """Plan one step in each of ``B`` scenes padded to ``n`` pedestrians.
 
         Args:
             robot_history ``(B, m_r, 2)``, robot_goal ``(B, 2)``,
             peds_history ``(B, n, m, 2)``, peds_mask ``(B, n, m)`` bool or None,
             agent_mask ``(B, n)`` bool (False = padding) or None.
+            history_dt: the histories' spacing (s) if known; a warning when it
+                differs from ``config.dt`` by more than 10% (the planner reads
+                the steps as ``config.dt`` apart: resample, e.g. ``TrackBuffer``).
 
         Returns:
             ``PlanOutput`` with a leading ``B`` dim; method is the
             comma-joined per-scene methods when they differ.
         """
         start = time.perf_counter()
-        rh, rg, ph, pm, _ = check_scene(robot_history, robot_goal, peds_history, peds_mask,
-                                        self.config.torch_dtype, batched=_batched, agent_mask=agent_mask)
+        _check_spacing(history_dt, self.config.dt)
+        rh, rg, ph, pm, _, origin = check_scene(robot_history, robot_goal, peds_history, peds_mask,
+                                                self.config.torch_dtype, batched=_batched, agent_mask=agent_mask,
+                                                local=True, history=self.config.history)
         out = self._plan_checked(rh, rg, ph, pm)
+        out.robot_mean = _to_world(out.robot_mean, origin)
+        out.origin = origin
         out.seconds = time.perf_counter() - start
         return out
 
@@ -215,14 +276,15 @@ class SIGPPlanner(nn.Module):
         """
         if not temperature > 0:
             raise ValueError(f"temperature: must be > 0, got {temperature!r}")
-        rh, rg, ph, pm, _ = check_scene(robot_history, robot_goal, peds_history, peds_mask,
-                                        self.config.torch_dtype, batched=False)
+        rh, rg, ph, pm, _, origin = check_scene(robot_history, robot_goal, peds_history, peds_mask,
+                                                self.config.torch_dtype, batched=False, local=True,
+                                                history=self.config.history)
         s = self.settings()
         terms = self.terms(rh, rg, ph, pm)
         vel, log_norm, log_p = core.soft_select(s, rh, terms, float(temperature))
         hard = core.select_plan(s._replace(selection="star"), rh, terms, None)
-        return PlanOutput(vel, hard[1], hard[2], hard[3], hard[4], log_norm, log_norm, "soft-star",
-                          feasible=hard[7], risk=hard[8]).squeeze0()
+        return PlanOutput(vel, _to_world(hard[1], origin), hard[2], hard[3], hard[4], log_norm, log_norm,
+                          "soft-star", feasible=hard[7], risk=hard[8], origin=origin).squeeze0()
 
     def _plan_checked(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> PlanOutput:
         cfg = self.config
@@ -273,6 +335,44 @@ class SIGPPlanner(nn.Module):
         return vel, mean, var, l_idx, k_idx, score, core.regular_log_normaliser(terms), fs.feasible, risk, methods
 
     @classmethod
+    def for_robot(cls, profile=None, checkpoint=None, **config_changes) -> "SIGPPlanner":
+        """The planner for one robot: its profile's robot side (``robots.RobotProfile``,
+        a shipped name such as ``"default"`` or ``"differential_drive"``, or a YAML
+        path; ``None``: ``"default"``) and a crowd model: ``checkpoint=None`` the
+        heuristic priors, ``"default"`` or a path the learned crowd model of that
+        checkpoint (``checkpoint.load_crowd_model``). ``config_changes`` (``SIGPConfig``
+        fields) are applied last. ``plan()`` then also returns ``command``: the
+        first-step velocity limited by the profile's acceleration and, for a unicycle,
+        tracked as ``(v, omega)``."""
+        from .robots import config_for_robot, load_robot_profile
+
+        prof = load_robot_profile(profile)
+        cfg = dataclasses.replace(config_for_robot(prof), **config_changes)
+        if checkpoint is None:
+            planner = cls(cfg)
+        else:
+            from .checkpoint import load_crowd_model
+
+            planner = load_crowd_model(checkpoint, config=cfg)
+        planner.profile = prof
+        planner.eval()
+        return planner
+
+    def command(self, velocity: torch.Tensor, robot_history: torch.Tensor,
+                robot_heading: Optional[torch.Tensor] = None) -> Optional[torch.Tensor]:
+        """The profile's command for a planned ``velocity`` ``(..., 2)`` (None without a profile):
+        ``robots.robot_command`` (acceleration limit from the history's last velocity, then
+        ``(v, omega)`` for a unicycle; its heading defaults to the direction of the last move)."""
+        prof = getattr(self, "profile", None)
+        if prof is None:
+            return None
+        from .robots import profile_command
+
+        rh = torch.as_tensor(robot_history, dtype=velocity.dtype)
+        heading = None if robot_heading is None else torch.as_tensor(robot_heading, dtype=velocity.dtype)
+        return profile_command(velocity, rh, heading, prof, self.config.dt)
+
+    @classmethod
     def from_checkpoint(cls, path=None, crowd_only: bool = False, **config_changes) -> "SIGPPlanner":
         """A planner from a checkpoint file (tensors + config, ``weights_only``
         loadable); ``None``: the shipped default (``checkpoints/default.pt``).
@@ -298,4 +398,6 @@ class SIGPPlanner(nn.Module):
         theirs = new.state_dict()
         new.load_state_dict({k: v for k, v in own.items() if k in theirs and theirs[k].shape == v.shape},
                             strict=False)
+        if getattr(self, "profile", None) is not None:
+            new.profile = self.profile
         return new

@@ -157,6 +157,33 @@ class LearnedProposer(nn.Module):
         #: that a loss sees it as a constant (``JointNLL(detach_anchor=True)``).
         self.detach_anchor = False
 
+    #: Bounds on the sizes a checkpoint may declare (checked before anything is allocated).
+    SIZE_LIMITS = {"num_intents": 512, "hidden": 4096, "depth": 32, "history": 128, "social_hidden": 1024}
+    #: The constructor's arguments and their types.
+    KWARG_TYPES = {"num_intents": int, "hidden": int, "depth": int, "history": int, "social": bool,
+                   "social_hidden": int, "social_range": float, "horizon_s": float, "speed_normalised": bool}
+
+    @staticmethod
+    def state_shapes(**kwargs) -> Dict[str, Tuple[int, ...]]:
+        """The ``state_dict`` shapes ``LearnedProposer(**kwargs)`` has, computed without
+        building it (a checkpoint's declared sizes are checked against its tensors first)."""
+        full = {"num_intents": 20, "hidden": 128, "depth": 2, "history": 8, "social": True, "social_hidden": 32}
+        full.update({k: v for k, v in kwargs.items() if k in full})
+        hidden, sh = int(full["hidden"]), int(full["social_hidden"])
+        shapes: Dict[str, Tuple[int, ...]] = {}
+        width = 3 * int(full["history"]) + 2
+        if full["social"]:
+            shapes.update({"social_net.0.weight": (sh, 6), "social_net.0.bias": (sh,),
+                           "social_net.2.weight": (sh, sh), "social_net.2.bias": (sh,)})
+            width += sh
+        for i in range(int(full["depth"])):
+            shapes[f"trunk.{2 * i}.weight"] = (hidden, width)
+            shapes[f"trunk.{2 * i}.bias"] = (hidden,)
+            width = hidden
+        shapes["head.weight"] = (5 * int(full["num_intents"]), hidden)
+        shapes["head.bias"] = (5 * int(full["num_intents"]),)
+        return shapes
+
     def spec(self) -> Dict[str, object]:
         """Plain description (for checkpoints): ``{"name": "learned", "kwargs": {...}}``."""
         return {"name": "learned", "kwargs": dict(self.spec_kwargs)}

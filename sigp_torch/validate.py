@@ -11,7 +11,9 @@ from typing import List, Optional, Tuple
 import torch
 
 
-def _as_tensor(x, name: str, dtype: torch.dtype) -> torch.Tensor:
+def _as_tensor(x, name: str) -> torch.Tensor:
+    """A tensor of ``x``; Python lists and numpy arrays of floats are read in
+    float64 (never rounded to float32 before the local frame is taken)."""
     if isinstance(x, torch.Tensor):
         t = x
     else:
@@ -19,9 +21,13 @@ def _as_tensor(x, name: str, dtype: torch.dtype) -> torch.Tensor:
             t = torch.as_tensor(x)
         except Exception as err:  # noqa: BLE001 - re-raised with the argument's name
             raise ValueError(f"{name}: cannot be converted to a tensor ({err})") from None
+        if t.dtype == torch.float32 and not hasattr(x, "dtype"):
+            t = torch.as_tensor(x, dtype=torch.float64)
+        elif not t.is_floating_point() and t.dtype != torch.bool and not t.is_complex():
+            t = t.to(torch.float64)
     if t.dtype == torch.bool or t.is_complex():
         raise ValueError(f"{name}: expected real numbers, got dtype {t.dtype}")
-    return t.to(dtype)
+    return t
 
 
 def _as_mask(x, name: str) -> Optional[torch.Tensor]:
@@ -34,15 +40,15 @@ def _as_mask(x, name: str) -> Optional[torch.Tensor]:
 
 
 def check_scene(robot_history, robot_goal, peds_history, peds_mask, dtype: torch.dtype,
-                batched: bool = False, agent_mask=None
-                ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+                batched: bool = False, agent_mask=None, local: bool = False, history: int = 0
+                ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Convert and validate one scene (or a batch of scenes when ``batched``);
-    see ``check_tensors`` for the shapes and the result."""
-    rh = _as_tensor(robot_history, "robot_history", dtype)
-    rg = _as_tensor(robot_goal, "robot_goal", dtype)
-    ph = _as_tensor(peds_history, "peds_history", dtype)
+    see ``check_tensors`` for the shapes, ``local``, ``history`` and the result."""
+    rh = _as_tensor(robot_history, "robot_history")
+    rg = _as_tensor(robot_goal, "robot_goal")
+    ph = _as_tensor(peds_history, "peds_history")
     return check_tensors(rh, rg, ph, _as_mask(peds_mask, "peds_mask"), _as_mask(agent_mask, "agent_mask"),
-                         dtype, batched)
+                         dtype, batched, local, history)
 
 
 def _shape_str(shape: List[int]) -> str:
@@ -97,23 +103,35 @@ def _first_bad(bad: torch.Tensor) -> List[int]:
 
 
 def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Optional[torch.Tensor],
-                  am: Optional[torch.Tensor], dtype: torch.dtype, batched: bool
-                  ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+                  am: Optional[torch.Tensor], dtype: torch.dtype, batched: bool, local: bool = False,
+                  history: int = 0
+                  ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """The scriptable check of every path (eager ``check_scene``, TorchScript).
 
     Shapes (``B`` only when batched): robot_history ``(B, m_r, 2)``,
     robot_goal ``(B, 2)``, peds_history ``(B, n, m, 2)``, peds_mask
     ``(B, n, m)`` bool or None (all observed), agent_mask ``(B, n)`` bool or
     None. Returns robot history, goal, pedestrian history (masked entries
-    zeroed, so they may hold anything, even NaN), mask and agent mask, each
-    with a leading batch dim; a ``ValueError`` names the argument, scene,
-    pedestrian and step of the first problem.
+    zeroed, so they may hold anything, even NaN), mask, agent mask and the
+    origin ``(B, 2)`` float64, each with a leading batch dim; a ``ValueError``
+    names the argument, scene, pedestrian and step of the first problem.
+
+    ``local=True``: positions are returned relative to the robot's current
+    position (the origin, the last row of its history), subtracted in float64
+    before the cast to ``dtype``, so that map-scale coordinates (UTM, 1e7 m)
+    plan exactly like the same scene at the origin; else the origin is zero.
+
+    ``history > 0`` (the planner's ``SIGPConfig.history``) refuses layouts
+    that may be time-major: ``(m, n, 2)`` with a ``(n, m)`` mask, and, without
+    a mask, ``(history, n', 2)`` with ``n' != history`` (8 people of 5 steps
+    or 8 steps of 5 people?); the message says how to fix it.
     """
     pre = "scene " if batched else ""
     lead = 1 if batched else 0
-    rh = _real(rh, "robot_history", dtype)
-    rg = _real(rg, "robot_goal", dtype)
-    ph = _real(ph, "peds_history", dtype)
+    work = torch.float64 if local else dtype
+    rh = _real(rh, "robot_history", work)
+    rg = _real(rg, "robot_goal", work)
+    ph = _real(ph, "peds_history", work)
     if not batched:
         rh = rh.unsqueeze(0)
         rg = rg.unsqueeze(0)
@@ -132,6 +150,18 @@ def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Opti
                          + ", got " + _shape_str(ph.shape[1 - lead:]))
     n = ph.shape[1]
     m = ph.shape[2]
+    layout = ("peds_history: shape " + _shape_str(ph.shape[1 - lead:]))
+    fix = ("; the planner takes (n, m, 2) (pedestrian, step, xy): pass peds_history.transpose("
+           + ("1, 2" if batched else "0, 1") + ") if it is time-major")
+    if pm is not None and n != m:
+        sh = pm.shape
+        if pm.dim() == 2 + lead and sh[lead] == m and sh[lead + 1] == n:
+            raise ValueError(layout + " looks time-major (m, n, 2) next to peds_mask of shape "
+                             + _shape_str(sh[1 - lead:] if batched else sh) + fix)
+    if pm is None and history > 0 and n == history and m != history:
+        raise ValueError(layout + " is ambiguous: " + str(n) + " pedestrians of " + str(m) + " steps, or "
+                         + str(n) + " steps of " + str(m) + " pedestrians (time-major)?" + fix
+                         + ", or give peds_mask (shape (n, m)) to confirm the layout")
     bad = ~torch.isfinite(rh).all(-1)
     if bool(bad.any()):
         ix = _first_bad(bad)
@@ -171,6 +201,28 @@ def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Opti
         raise ValueError("peds_history: " + where + " is not finite (" + _vals_str(ph[ix[0], ix[1], ix[2]])
                          + "); mark missing observations False in peds_mask instead")
     ph = torch.where(mask.unsqueeze(-1), ph, torch.zeros_like(ph))
-    return rh, rg, ph, mask, agents
+    origin = torch.zeros([bsz, 2], dtype=torch.float64, device=rh.device)
+    if local:
+        origin = rh[:, -1, :].to(torch.float64)
+        rh = (rh - origin.unsqueeze(1)).to(dtype)
+        rg = (rg - origin).to(dtype)
+        ph = torch.where(mask.unsqueeze(-1), ph - origin.unsqueeze(1).unsqueeze(1), torch.zeros_like(ph)).to(dtype)
+        far = ~torch.isfinite(rg).all(-1)
+        if bool(far.any()):
+            ix = _first_bad(far)
+            raise ValueError("robot_goal: " + (pre + str(ix[0]) + " " if batched else "")
+                             + "is too far from the robot for " + _dtype_str(dtype))
+        far = mask & ~torch.isfinite(ph).all(-1)
+        if bool(far.any()):
+            ix = _first_bad(far)
+            raise ValueError("peds_history: " + (pre + str(ix[0]) + ", " if batched else "") + "pedestrian "
+                             + str(ix[1]) + ", step " + str(ix[2]) + " is too far from the robot for "
+                             + _dtype_str(dtype))
+        far = ~torch.isfinite(rh).all(-1)
+        if bool(far.any()):
+            ix = _first_bad(far)
+            raise ValueError("robot_history: " + (pre + str(ix[0]) + ", " if batched else "") + "step "
+                             + str(ix[1]) + " is too far from the robot's position for " + _dtype_str(dtype))
+    return rh, rg, ph, mask, agents, origin
 
 

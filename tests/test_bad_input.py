@@ -229,3 +229,40 @@ def test_fuzz_plan_never_returns_nan(sc):
     # pedestrians with no observation are exactly the -1 entries
     assert (out.ped_bases == -1).tolist() == (~mask.any(-1)).tolist()
     assert not math.isnan(out.seconds)
+
+
+# ---- layouts that may be time-major, and histories at another spacing (issue: robot-ready input)
+def test_time_major_pedestrians_without_a_mask_are_refused_with_the_fix():
+    planner = SIGPPlanner(SIGPConfig())
+    rh, goal = torch.zeros(2, 2), torch.tensor([5.0, 0.0])
+    time_major = torch.randn(8, 5, 2)  # (m=8 steps, n=5 people)
+    with pytest.raises(ValueError, match=r"shape \(8, 5, 2\) is ambiguous.*transpose\(0, 1\).*peds_mask") as err:
+        planner.plan(rh, goal, time_major)
+    assert "\n" not in str(err.value)
+    # the fix the message gives works, and so does confirming the layout with a mask
+    planner.plan(rh, goal, time_major.transpose(0, 1))
+    planner.plan(rh, goal, time_major, torch.ones(8, 5, dtype=torch.bool))
+
+
+def test_time_major_pedestrians_with_a_pedestrian_major_mask_blame_the_history():
+    planner = SIGPPlanner(SIGPConfig())
+    rh, goal = torch.zeros(2, 2), torch.tensor([5.0, 0.0])
+    with pytest.raises(ValueError, match=r"^peds_history: shape \(8, 5, 2\) looks time-major"):
+        planner.plan(rh, goal, torch.randn(8, 5, 2), torch.ones(5, 8, dtype=torch.bool))
+    with pytest.raises(ValueError, match=r"^peds_history: shape \(2, 8, 5, 2\) looks time-major.*transpose\(1, 2\)"):
+        planner.plan_batch(torch.zeros(2, 2, 2), torch.zeros(2, 2), torch.randn(2, 8, 5, 2),
+                           torch.ones(2, 5, 8, dtype=torch.bool))
+
+
+def test_history_spacing_other_than_dt_warns():
+    planner = SIGPPlanner(SIGPConfig())
+    rh, goal, peds = torch.zeros(2, 2), torch.tensor([5.0, 0.0]), torch.randn(3, 8, 2)
+    with pytest.warns(UserWarning, match=r"history_dt=0.1 s differs from the planner's step config.dt=0.4 s"):
+        planner.plan(rh, goal, peds, history_dt=0.1)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        planner.plan(rh, goal, peds, history_dt=0.42)  # within 10%
+    with pytest.raises(ValueError, match="history_dt"):
+        planner.plan(rh, goal, peds, history_dt=-1.0)

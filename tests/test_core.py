@@ -56,7 +56,7 @@ def test_sparse_overlap_equals_dense(method, substeps):
     planner = SIGPPlanner(cfg)
     hits = 0
     for rh, rg, ph, pm in scenes(cfg, 8, seed=5):
-        rh, rg, ph, pm, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)
+        rh, rg, ph, pm, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)[:5]
         with torch.no_grad():
             t = planner.terms(rh, rg, ph, pm, with_evasive=True)
             ref = dense_log_lambda(planner, t.robot, t.peds)
@@ -84,7 +84,7 @@ def test_parity_matrix_eager_torchscript_training(mode, method, substeps, select
     assert res["ok"], res["mismatches"]
     # the training terms are the planner's regular terms (same functions, same objective)
     for rh, rg, ph, pm in scenes(cfg, 4, seed=9):
-        rh, rg, ph, pm, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)
+        rh, rg, ph, pm, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)[:5]
         with torch.no_grad():
             tr = joint_terms(planner, rh, rg, ph, pm)
             pl = planner.terms(rh, rg, ph, pm, with_evasive=False)
@@ -110,7 +110,7 @@ def test_training_scores_the_planners_objective_with_substeps():
     planner = SIGPPlanner(cfg)
     worst = 0.0
     for rh, rg, ph, pm in scenes(cfg, 8, seed=2):
-        rh, rg, ph, pm, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)
+        rh, rg, ph, pm, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)[:5]
         with torch.no_grad():
             tr = joint_terms(planner, rh, rg, ph, pm)
             ref = cfg.interaction_weight * dense_log_lambda(planner, tr.robot, tr.peds)

@@ -494,3 +494,16 @@ def test_real_test_windows(all_recs, scene):
         assert w.scene == scene
     b = D.collate_windows(sample)
     assert b.positions.shape[:3] == (25, int(b.agent_mask.sum(1).max()), 20)
+
+
+def test_values_float32_cannot_hold_are_refused_naming_the_line(tmp_path):
+    from sigp_torch.data.recordings import Recording, load_recording
+
+    p = tmp_path / "big.txt"
+    p.write_text("0 1 1.0 2.0\n10 1 1e39 2.0\n")
+    with pytest.raises(ValueError, match=r"big.txt, line 2: x '1e39' is beyond float32's range"):
+        load_recording(p)
+    with pytest.raises(ValueError, match="line 2: position .* beyond float32's range"):
+        Recording.from_arrays([0, 10], [1, 1], [[1.0, 2.0], [1.0, -5e38]])
+    p.write_text("0 1 1.0 2.0\n10 1 3e38 2.0\n")  # within range: read
+    assert load_recording(p).num_rows == 2

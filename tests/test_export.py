@@ -347,7 +347,8 @@ def test_sigp_cli_has_export():
     from sigp_torch.cli import build_parser
 
     args = build_parser().parse_args(["export", "--out", "x.pt", "--format", "export"])
-    assert args.func is E.cmd_export and args.format == "export" and args.checkpoint is None
+    assert args.func is E.cmd_export and args.format == "export"
+    assert args.checkpoint == "default" and args.robot is None  # the default robot with the default crowd model
 
 
 def test_export_latency(planner, program, monkeypatch):

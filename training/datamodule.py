@@ -1,11 +1,20 @@
-"""ETH/UCY focal windows for training (LightningDataModule)."""
-from typing import Any, Dict, Iterator, List, Optional, Sequence
+"""Focal windows for training (LightningDataModule): an ETH/UCY fold and/or
+more folders of ``frame ped x y`` files (e.g. the multisite datasets)."""
+import math
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import lightning.pytorch as pl
+import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
-from sigp_torch.data import collate_windows, load_split
+from sigp_torch.data import Recording, collate_windows, focal_windows, get_split, load_recordings
+from sigp_torch.data.provenance import data_name
+
+#: Folder names whose data may not go into a committed (shareable) checkpoint:
+#: the Stanford Drone Dataset is CC BY-NC-SA 3.0 (see the multisite README).
+NONCOMMERCIAL = ("sdd",)
 
 
 class WindowList(Dataset):
@@ -55,40 +64,134 @@ def collate_batch(windows: Sequence[Any]) -> Dict[str, torch.Tensor]:
     return {"positions": wb.positions, "mask": wb.mask, "agent_mask": wb.agent_mask, "complete": wb.complete}
 
 
+def temporal_parts(rec: Recording, val_fraction: float) -> Tuple[Optional[Recording], Optional[Recording]]:
+    """The earlier ``1 - val_fraction`` of a recording's frame range (train) and
+    the rest (val), as ETH/UCY's ``_train`` / ``_val`` parts; an empty part is ``None``."""
+    f = rec.frames
+    lo, hi = int(f.min()), int(f.max())
+    cut = lo + (1.0 - float(val_fraction)) * (hi - lo + 1)
+    out = []
+    for sel in (f < cut, f >= cut):
+        idx = np.flatnonzero(sel)
+        out.append(Recording.from_arrays(f[idx], rec.ped_ids[idx], rec.positions[idx], rec.path) if idx.size else None)
+    return out[0], out[1]
+
+
 class ETHUCYDataModule(pl.LightningDataModule):
-    """Focal windows of a leave-one-out fold (or ``"all"``).
+    """Focal windows of a leave-one-out fold (or ``"all"``), plus more data folders.
 
     In each window the focal agent (index 0) plays the robot and its
     ``max_neighbours`` nearest neighbours the crowd; every pedestrian is the
     focal agent of its own windows, so each takes the robot's role in turn.
 
+    Sources: the ETH/UCY ``split`` (its ``train`` / ``val`` parts; ``None``:
+    no ETH/UCY) and each folder of ``data_dirs`` (all ``*.txt`` in it or, if
+    none, in its subfolders; the first ``1 - val_fraction`` of every
+    recording's frames is training data, the rest validation data).
+
     Args:
-        split: ``eth``, ``hotel``, ``univ``, ``zara1``, ``zara2`` or ``all``.
+        split: ``eth``, ``hotel``, ``univ``, ``zara1``, ``zara2``, ``all`` or ``None``.
         obs_len, pred_len: observed and predicted steps.
         max_neighbours: crowd size cap (nearest first).
         batch_size, val_batch_size: windows per batch.
         train_windows_per_epoch: draw this many training windows at random
             every epoch (default: all, shuffled).
-        max_train_windows, max_val_windows: keep an evenly strided subset.
+        max_train_windows, max_val_windows: keep an evenly strided subset of
+            at most this many windows *per source* (so that one large dataset
+            does not crowd out the others; with one source: in all).
         num_workers: DataLoader workers.
         seed: seed of the per-epoch subsets.
-        data_root: folder of the raw parts (default: the vendored data).
+        data_root: folder of the raw ETH/UCY parts (default: the vendored data).
+        data_dirs: more folders of ``frame ped x y`` files (0.4 s steps, 10
+            frame ids apart), each one source; relative to ``data_dirs_root``.
+        data_dirs_root: base folder of ``data_dirs`` (e.g. ``.../multisite``);
+            names in the checkpoint's ``meta["train_files"]`` start with its name.
+        val_fraction: share of each ``data_dirs`` recording's frames used for validation.
+        val_by_file: ``data_dirs`` folders (by name) whose validation part is
+            every ``round(1 / val_fraction)``-th file instead (for sets of short
+            clips, which a cut in time would leave too short for a window).
+        allow_noncommercial: allow folders named in ``NONCOMMERCIAL`` (SDD);
+            off by default, as such a checkpoint may not be committed or shared
+            under this project's terms.
     """
 
-    def __init__(self, split: str = "zara1", obs_len: int = 8, pred_len: int = 12, max_neighbours: int = 8,
-                 batch_size: int = 32, val_batch_size: int = 64, train_windows_per_epoch: Optional[int] = None,
-                 max_train_windows: Optional[int] = None, max_val_windows: Optional[int] = 2048,
-                 num_workers: int = 0, seed: int = 0, data_root: Optional[str] = None) -> None:
+    def __init__(self, split: Optional[str] = "zara1", obs_len: int = 8, pred_len: int = 12,
+                 max_neighbours: int = 8, batch_size: int = 32, val_batch_size: int = 64,
+                 train_windows_per_epoch: Optional[int] = None, max_train_windows: Optional[int] = None,
+                 max_val_windows: Optional[int] = 2048, num_workers: int = 0, seed: int = 0,
+                 data_root: Optional[str] = None, data_dirs: Optional[List[str]] = None,
+                 data_dirs_root: Optional[str] = None, val_fraction: float = 0.2,
+                 val_by_file: Optional[List[str]] = None, allow_noncommercial: bool = False) -> None:
         super().__init__()
         self.save_hyperparameters()
+        if split is None and not data_dirs:
+            raise ValueError("ETHUCYDataModule: no data (split is None and data_dirs is empty)")
+        if not 0.0 <= val_fraction < 1.0:
+            raise ValueError(f"ETHUCYDataModule: val_fraction must be in [0, 1), got {val_fraction}")
         self.train_set: Optional[WindowList] = None
         self.val_set: Optional[WindowList] = None
+        self._files: Dict[str, List[str]] = {}
 
-    def _load(self, part: str, limit: Optional[int]) -> WindowList:
+    def _dirs(self) -> List[Path]:
         h = self.hparams
-        ds = load_split(h.split, part, h.obs_len, h.pred_len, kind="focal", max_neighbours=h.max_neighbours,
-                        root=h.data_root)
-        return WindowList(ds, limit)
+        root = Path(h.data_dirs_root) if h.data_dirs_root else None
+        dirs = [root / d if root is not None else Path(d) for d in (h.data_dirs or [])]
+        for d in dirs:
+            if not h.allow_noncommercial and d.name.lower() in NONCOMMERCIAL:
+                raise ValueError(f"ETHUCYDataModule: {d} is licensed for non-commercial use only (CC BY-NC-SA); "
+                                 "set allow_noncommercial=true to train on it anyway (never commit that model)")
+        return dirs
+
+    def sources(self, part: str) -> List[Tuple[str, List[Any]]]:
+        """``(name, recordings or files)`` of each source for ``part`` (``train`` / ``val``)."""
+        h = self.hparams
+        out: List[Tuple[str, List[Any]]] = []
+        if h.split is not None:
+            out.append(("eth_ucy", list(get_split(h.split, h.data_root)[part])))
+        by_file = set(h.val_by_file or [])
+        for d in self._dirs():
+            recs = load_recordings(d)
+            if d.name in by_file:  # every k-th file (by name) is validation data
+                k = max(2, int(round(1.0 / h.val_fraction))) if h.val_fraction > 0 else 0
+                val = [k > 0 and i % k == k - 1 for i in range(len(recs))]
+                out.append((d.name, [r for r, v in zip(recs, val) if v == (part == "val")]))
+                continue
+            pieces = [temporal_parts(rec, h.val_fraction)[0 if part == "train" else 1] for rec in recs]
+            out.append((d.name, [r for r in pieces if r is not None]))
+        return out
+
+    def _load(self, part: str, limit: Optional[int]) -> "WindowList":
+        h = self.hparams
+        sources = self.sources(part)
+        per = None if limit is None else int(math.ceil(limit / max(1, len(sources))))
+        root = h.data_dirs_root
+        files: List[str] = []
+        windows: List[Any] = []
+        for _, items in sources:
+            if not items:
+                continue
+            files += [data_name(getattr(r, "path", r), root) for r in items]
+            ds = focal_windows(items, h.obs_len, h.pred_len, max_neighbours=h.max_neighbours)
+            windows += WindowList(ds, per).windows
+        self._files[part] = files
+        return WindowList(windows)
+
+    @property
+    def train_files(self) -> List[str]:
+        """Names (``provenance.data_name``) of the training files (after ``setup``)."""
+        return list(self._files.get("train", []))
+
+    @property
+    def val_files(self) -> List[str]:
+        """Names of the validation files (after ``setup``)."""
+        return list(self._files.get("val", []))
+
+    def provenance(self) -> Dict[str, Any]:
+        """What the exported checkpoint's ``meta`` records about the data."""
+        h = self.hparams
+        return {"train_files": self.train_files, "val_files": self.val_files,
+                "data_dirs": [str(d) for d in (h.data_dirs or [])], "val_fraction": float(h.val_fraction),
+                "val_by_file": [str(d) for d in (h.val_by_file or [])]}
 
     def setup(self, stage: Optional[str] = None) -> None:
         h = self.hparams

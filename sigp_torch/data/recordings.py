@@ -28,6 +28,8 @@ NOMINAL_DT = 0.4
 #: Actual time per row step of ``biwi_eth`` (resampled from a 6-frame-id grid), seconds.
 ETH_TRUE_DT = 0.4 * 10.0 / 6.0
 
+#: Largest magnitude float32 holds: coordinates beyond it are refused when read (they would become inf).
+FLOAT32_MAX = 3.4028234663852886e38
 #: Rejection reasons of (agent, start) candidates.
 REJECT_TOO_SHORT = "track_too_short"  # the agent's whole track has fewer than T observations
 REJECT_GAP = "gap_in_track"  # the agent is missing at a step inside the window, before its track ends
@@ -162,6 +164,9 @@ class Recording:
         bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
         if bad.size:
             raise ValueError(f"{path}, line {bad[0] + 1}: position {pos[bad[0]]} is not finite")
+        bad = np.flatnonzero((np.abs(pos) > FLOAT32_MAX).any(axis=1))
+        if bad.size:
+            raise ValueError(f"{path}, line {bad[0] + 1}: position {pos[bad[0]]} is beyond float32's range")
         ln = np.arange(1, f.shape[0] + 1, dtype=np.int64)
         return _make_recording(Path(path), f.astype(np.int64), p.astype(np.int64), pos.copy(), ln)
 
@@ -195,11 +200,13 @@ def _parse_float(token: str, what: str, where: str) -> float:
         raise ValueError(f"{where}: {what} {token!r} is not a number") from None
     if not math.isfinite(value):
         raise ValueError(f"{where}: {what} {token!r} is not finite")
+    if abs(value) > FLOAT32_MAX:
+        raise ValueError(f"{where}: {what} {token!r} is beyond float32's range (|v| <= {FLOAT32_MAX:.4g})")
     return value
 
 
 def load_recording(path: PathLike) -> Recording:
-    """Read one ``frame ped x y`` file (tab- or space-separated; ids may be floats).
+    """Read one ``frame ped x y`` file (tab-, space-, comma- or semicolon-separated; ids may be floats).
 
     Blank lines are ignored. Every other line must have exactly four numeric, finite
     columns, with integer-valued frame and ped ids; a (frame, ped) pair may occur once.
@@ -213,7 +220,7 @@ def load_recording(path: PathLike) -> Recording:
     lines: list[int] = []
     with open(path, encoding="utf-8") as fh:
         for lineno, line in enumerate(fh, start=1):
-            tokens = line.split()
+            tokens = line.replace(",", " ").replace(";", " ").split()
             if not tokens:
                 continue
             where = f"{path}, line {lineno}"
@@ -259,8 +266,11 @@ def _expand_paths(paths: PathLike | Iterable[PathLike]) -> list[Path]:
         item = Path(item)
         if item.is_dir():
             found = sorted(q for q in item.glob("*.txt") if q.is_file())
+            if not found:  # a folder of dataset folders (e.g. multisite/<name>/*.txt): all of them, by path
+                found = sorted(q for q in item.rglob("*.txt") if q.is_file()
+                               and not any(part.startswith(".") for part in q.relative_to(item).parts))
             if not found:
-                raise ValueError(f"{item}: directory holds no .txt files")
+                raise ValueError(f"{item}: directory holds no .txt files (nor do its subfolders)")
             out.extend(found)
         elif item.is_file():
             out.append(item)
@@ -270,7 +280,8 @@ def _expand_paths(paths: PathLike | Iterable[PathLike]) -> list[Path]:
 
 
 def load_recordings(paths: PathLike | Iterable[PathLike]) -> list[Recording]:
-    """Load a file, a directory (all ``*.txt`` in it, sorted by name), or a list of these."""
+    """Load a file, a directory (all ``*.txt`` in it, sorted by name; if it has none, all ``*.txt``
+    in its subfolders, sorted by path), or a list of these."""
     return [load_recording(p) for p in _expand_paths(paths)]
 
 

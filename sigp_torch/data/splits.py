@@ -30,6 +30,14 @@ __all__ = [
 ]
 
 #: Folder of the vendored ETH/UCY data.
+class UnknownName(ValueError, KeyError):
+    """An unknown split, scene, recording or part (a ``ValueError`` for the CLIs' one-line
+    errors, a ``KeyError`` for lookups); its message prints without quotes."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
 DATA_DIR = Path(__file__).resolve().parent / "eth_ucy"
 RAW_DIR = DATA_DIR / "raw"
 
@@ -65,12 +73,12 @@ def raw_file(recording: str, part: str, root: PathLike | None = None) -> Path:
     """Path of ``recording``'s ``part`` (``"train"``, ``"val"`` or ``"all"``) file."""
     raw = Path(root) if root is not None else RAW_DIR
     if recording not in RECORDINGS:
-        raise KeyError(f"unknown recording {recording!r}; known: {', '.join(RECORDINGS)}")
+        raise UnknownName(f"unknown recording {recording!r}; known: {', '.join(RECORDINGS)}")
     if part == "all":
         return raw / "all_data" / f"{recording}.txt"
     if part in ("train", "val"):
         return raw / part / f"{recording}_{part}.txt"
-    raise KeyError(f"unknown part {part!r}; use 'train', 'val' or 'all'")
+    raise UnknownName(f"unknown part {part!r}; use 'train', 'val' or 'all'")
 
 
 def _check(paths: list[Path]) -> list[Path]:
@@ -87,7 +95,7 @@ def loo_split(scene: str, root: PathLike | None = None) -> dict[str, list[Path]]
     (sorted by recording name), under ``root`` (default: the vendored ``raw`` folder).
     """
     if scene not in LOO_SCENES:
-        raise KeyError(f"unknown scene {scene!r}; known: {', '.join(LOO_SCENES)}")
+        raise UnknownName(f"unknown scene {scene!r}; known: {', '.join(LOO_SCENES)}")
     held_out = LOO_SCENES[scene]
     others = [r for r in RECORDINGS if r not in held_out]
     return {
@@ -129,7 +137,7 @@ def load_split(
     (:func:`scene_windows`); ``kwargs`` go to that function.
     """
     if part not in PARTS:
-        raise KeyError(f"unknown part {part!r}; use one of {PARTS}")
+        raise UnknownName(f"unknown part {part!r}; use one of {PARTS}")
     files = get_split(name, root)[part]
     if not files:
         raise ValueError(f"split {name!r} has no {part!r} files")

@@ -229,12 +229,25 @@ def add_subcommands(subparsers) -> None:
                      "social-force crowds: it repels them; default: the scenario's setting)")
     sim.add_argument("--plot", default=None, metavar="DIR", help="write trajectories.png and metrics.png")
     sim.add_argument("--plot-episodes", type=int, default=3, help="episodes per planner in the trajectory plot")
+    sim.add_argument("--log", default=None, metavar="DIR",
+                     help="one MCAP file per episode, DIR/<planner>_<index>.mcap (Foxglove schemas, JSON): robot, "
+                     "people, goal, the chosen GP mean and 1-sigma tube per step; --json's episodes name them")
+    sim.add_argument("--animate", nargs="?", const="", default=None, metavar="DIR",
+                     help="a GIF (and MP4 with ffmpeg) of each plotted episode (--plot-episodes per planner), "
+                     "one frame per state (steps + 1), into DIR/<planner>_<index>.gif (default DIR: --plot's)")
     sim.add_argument("--max-steps", type=int, default=None, help="cap on simulation steps per episode")
     sim.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="scenario override (dotted keys, YAML values), e.g. --set num_humans=10 "
                      "--set observation.noise_std=0.05")
+    sim.add_argument("--robot", default=None, metavar="PROFILE",
+                     help="robot profile (configs/robots: default, differential_drive, large_omni, or a YAML "
+                     "file): the simulated robot's radius, speed, acceleration and kinematics, and the "
+                     "planner's safety margin (--set robot.* still wins)")
     sim.add_argument("--data", "--data-dir", dest="data_dir", default=None, metavar="DIR",
                      help="replay: any directory of whitespace-separated 'frame ped x y' files")
+    from ..data.bags import add_bag_arguments
+
+    add_bag_arguments(sim)  # replay: --bag FILE --topic T [--mapping FILE] instead of --data
     _add_run_args(sim, demo=False)
     sim.set_defaults(func=cmd_simulate)
 
@@ -272,6 +285,9 @@ def _run(
     data_dir: Optional[str],
     max_steps: Optional[int],
     progress: bool,
+    log_dir: Optional[str] = None,
+    animate_dir: Optional[str] = None,
+    stop: Any = None,
 ) -> int:
     from .controllers import planner_names
     from .harness import run_benchmark, summarise
@@ -305,18 +321,41 @@ def _run(
         options["sigp_overrides"] = sigp_overrides
     if checkpoint:
         options["checkpoint"] = checkpoint
+    from ..output_paths import OutputPathError, check_output_dir, check_output_file
+    from .harness import BenchmarkInterrupted
+    from .interrupt import paired_results, partial_fields, partial_note, unpaired_indices
+
+    try:  # before any episode: an output that cannot be written fails now, not after the run
+        if json_path not in (None, "-"):
+            check_output_file(json_path, "--json")
+        for flag, folder in (("--plot", plot_dir), ("--log", log_dir), ("--animate", animate_dir)):
+            if folder is not None:
+                check_output_dir(folder, flag)
+    except OutputPathError as exc:
+        print(f"sigp: {exc}", file=err)
+        return 2
     bar = ProgressBar(enabled=progress)
     t0 = time.perf_counter()
+    stopped: Optional[BenchmarkInterrupted] = None
     try:
         results = run_benchmark(
             scenario, planners, episodes, seed, visible=visible, max_steps=max_steps,
             workers=max(1, workers), planner_options=options, progress=bar,
         )
+    except BenchmarkInterrupted as exc:  # SIGINT / SIGTERM: the finished episodes, written marked partial
+        results, stopped = exc.results, exc
+        if exc.done == exc.total:  # the signal came after the last episode: the results are complete
+            stopped = None
+        if progress and bar.tty:
+            err.write("\n")
     except (RuntimeError, ValueError, TypeError, FileNotFoundError) as exc:
         print(f"sigp: {exc}", file=err)
         return 2
+    if stop is not None:
+        stop.defer()  # the results are written in full, whatever signal comes now
     elapsed = time.perf_counter() - t0
-    summary = summarise(results)
+    paired = paired_results(results)
+    summary = summarise(paired)
     errors = sum(s.get("error_count", 0) for s in summary.values())
 
     vis = scenario.visible if visible is None else visible
@@ -325,13 +364,32 @@ def _run(
         f" robot{'' if scenario.reactive else ', replayed crowd'}), {episodes} episodes, seed {seed}, "
         f"{elapsed:.1f} s"
     )
+    signum = stopped.signum if stopped is not None else None
+    partial = partial_note(results, paired, episodes, signum) if stopped is not None else None
+    log_paths: dict = {}
+    if log_dir is not None:
+        from .episode_log import write_episode_logs
+
+        log_paths = write_episode_logs(results, log_dir)
     payload = None
     if json_path is not None:
         payload = results_json(scenario, results, summary, seed=seed, visible=visible, elapsed=elapsed)
+        payload = {**partial_fields(results, paired, episodes, signum), **payload}
+        if stopped is not None:
+            for p, left_out in unpaired_indices(results, paired).items():
+                payload["planners"][p]["unpaired"] = left_out
+        if log_paths:
+            from .episode_log import attach_log_paths
+
+            attach_log_paths(payload, log_paths)
     if json_path == "-":
         print(json.dumps(payload, indent=2))
+        if partial:
+            print(partial, file=err)
     else:
         print(header)
+        if partial:
+            print(partial)
         print()
         print(format_table(summary))
         if json_path is not None:
@@ -346,17 +404,46 @@ def _run(
                 if r.error and shown < 5:
                     print(f"  {p} #{r.index}: {r.error}", file=err)
                     shown += 1
+    if stopped is not None and (plot_dir is not None or animate_dir is not None):
+        print("sigp: stopped: no pictures or animations drawn", file=err)
+        plot_dir = animate_dir = None
     if plot_dir is not None:
         from .plots import plot_run
 
         paths = plot_run(results, summary, plot_dir, episodes=plot_episodes)
         dest = sys.stdout if json_path != "-" else err
         print("pictures: " + ", ".join(str(p) for p in paths), file=dest)
+    note = sys.stdout if json_path != "-" else err
+    if log_paths:
+        print(f"episode logs: {len(log_paths)} MCAP file(s) in {log_dir}", file=note)
+    if animate_dir is not None:
+        from .animate import animate_run
+
+        paths = animate_run(results, animate_dir, episodes=plot_episodes)
+        print("animations: " + ", ".join(str(p) for p in paths), file=note)
     return 0
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    return _run(
+    if getattr(args, "bag", None) is not None:  # replay of a robot recording: via a temporary --data
+        from .replay import run_with_bag
+
+        return run_with_bag(args, cmd_simulate)
+    animate_dir = args.plot if args.animate == "" else args.animate
+    if args.animate == "" and args.plot is None:
+        print("sigp: --animate needs a DIR (or --plot DIR)", file=sys.stderr)
+        return 2
+    try:
+        robot_items, robot_sigp = _robot_items(getattr(args, "robot", None))
+    except ValueError as exc:
+        print(f"sigp: --robot: {exc}", file=sys.stderr)
+        return 2
+    from .interrupt import run_stoppable
+
+    return run_stoppable(
+        _run,
+        log_dir=args.log,
+        animate_dir=animate_dir,
         scenario_name=args.scenario,
         planners_arg=args.planner,
         episodes=args.episodes,
@@ -367,17 +454,43 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         plot_dir=args.plot,
         plot_episodes=args.plot_episodes,
         checkpoint=args.checkpoint,
-        sigp_items=args.sigp,
-        set_items=args.set,
+        sigp_items=robot_sigp + list(args.sigp or []),
+        set_items=robot_items + list(args.set or []),
         data_dir=args.data_dir,
         max_steps=args.max_steps,
         progress=not args.no_progress,
     )
 
 
+def _robot_items(profile: Optional[str]) -> tuple[list[str], list[str]]:
+    """``--set`` and ``--sigp`` items of a robot profile (``--robot``)."""
+    if profile is None:
+        return [], []
+    from ..robots import load_robot_profile
+
+    prof = load_robot_profile(profile)
+    items = [f"robot.radius={prof.radius}", f"robot.max_speed={prof.max_speed}",
+             f"robot.kinematics={prof.kinematics}"]
+    if prof.max_acceleration is not None:
+        items.append(f"robot.max_acceleration={prof.max_acceleration}")
+    if prof.max_angular_speed is not None:
+        items.append(f"robot.max_angular_speed={prof.max_angular_speed}")
+    return items, [f"safety_margin={prof.safety_margin}"]
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
+    from ..output_paths import OutputPathError, check_output_dir
+
     out = Path(args.out)
-    return _run(
+    try:
+        check_output_dir(out, "--out")
+    except OutputPathError as exc:
+        print(f"sigp: {exc}", file=sys.stderr)
+        return 2
+    from .interrupt import run_stoppable
+
+    return run_stoppable(
+        _run,
         scenario_name="circle_crossing",
         planners_arg=args.planner,
         episodes=args.episodes,

@@ -314,3 +314,50 @@ def human_episode(scn, layout: "EpisodeLayout"):
         ref = math.nan
     m.path_ratio = path_ratio(m, ref)
     return m, pos, ref
+
+
+# ----------------------------------------------------------------------------
+# Robot recordings (``sigp simulate --scenario replay --bag FILE --topic T``)
+# ----------------------------------------------------------------------------
+
+#: Scenario settings of a bag's tracks: :mod:`sigp_torch.data.bags` puts them on
+#: the 0.4 s grid, 10 frame ids per step, whatever the bag is called.
+BAG_REPLAY_SET = ("frame_step=10", "frame_dt=0.4", "frame_dt_overrides={}")
+
+
+def run_with_bag(args, run) -> int:
+    """``--bag``: read the bag's tracks (``data.bags``), write them as
+    ``<bag stem>.txt`` (``frame ped x y``) into a temporary directory and call
+    ``run`` (``cmd_simulate``) with that directory as ``--data`` and
+    :data:`BAG_REPLAY_SET` added to ``--set``. The episodes are those of
+    ``--data`` on the same rows. A bad bag, topic or mapping: one line, exit 2."""
+    import argparse
+    import sys
+    import tempfile
+
+    from ..data.bags import bag_source_from_args, write_rows
+
+    try:
+        if getattr(args, "data_dir", None) is not None:
+            raise ValueError("give either --data DIR or --bag FILE, not both")
+        _check_replays(args)
+        rec = bag_source_from_args(args).load()
+    except ValueError as exc:
+        print(f"sigp: {exc}", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix="sigp-bag-") as tmp:
+        write_rows(rec, Path(tmp) / f"{rec.name}.txt")
+        sets = [*(args.set or []), *BAG_REPLAY_SET]
+        return run(argparse.Namespace(**{**vars(args), "bag": None, "data_dir": tmp, "set": sets}))
+
+
+def _check_replays(args) -> None:
+    from .cli import _parse_kv
+    from .scenarios import load_scenario
+
+    try:
+        scn = load_scenario(args.scenario, _parse_kv(args.set, "--set"))
+    except (ValueError, FileNotFoundError):
+        return  # the run reports it
+    if not hasattr(scn, "data_dir"):
+        raise ValueError(f"--bag: scenario {scn.name!r} ({scn.kind}) replays no recordings; use --scenario replay")

@@ -20,6 +20,11 @@ class RobotConfig:
     pref_speed: Optional[float] = None  # None: equal to max_speed
     start: Optional[tuple[float, float]] = None
     goal: Optional[tuple[float, float]] = None
+    # dynamics (a robot profile, configs/robots): None = an ideal holonomic robot (CrowdNav's)
+    max_acceleration: Optional[float] = None  # m/s^2: |change of velocity| <= this * dt per step
+    kinematics: str = "holonomic"  # "holonomic" | "unicycle" (tracks the commanded velocity with (v, omega))
+    max_angular_speed: Optional[float] = None  # rad/s, unicycle only
+    heading: Optional[float] = None  # rad, initial heading of a unicycle (None: towards the goal)
 
     @property
     def preferred_speed(self) -> float:

@@ -41,8 +41,12 @@ def scenario_dir() -> Optional[Path]:
     env = os.environ.get("SIGP_SCENARIO_DIR")
     if env:
         return Path(env)
-    d = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
-    return d if d.is_dir() else None
+    from ..resources import bundled
+
+    try:
+        return bundled("configs", "scenarios")
+    except FileNotFoundError:
+        return None
 
 
 def scenario_names() -> list[str]:

@@ -125,6 +125,14 @@ class Scenario:
             raise ValueError(f"scenario {self.name!r}: radii must be > 0")
         if self.robot.max_speed <= 0:
             raise ValueError(f"scenario {self.name!r}: robot.max_speed must be > 0")
+        r = self.robot
+        if r.kinematics not in ("holonomic", "unicycle"):
+            raise ValueError(f"scenario {self.name!r}: robot.kinematics must be 'holonomic' or 'unicycle', "
+                             f"got {r.kinematics!r}")
+        if r.max_acceleration is not None and not r.max_acceleration > 0:
+            raise ValueError(f"scenario {self.name!r}: robot.max_acceleration must be > 0 or null")
+        if r.kinematics == "unicycle" and not (r.max_angular_speed or 0) > 0:
+            raise ValueError(f"scenario {self.name!r}: a unicycle robot needs robot.max_angular_speed > 0 (rad/s)")
         if not 0.0 <= self.observation.drop_prob < 1.0:
             raise ValueError(f"scenario {self.name!r}: observation.drop_prob must be in [0, 1)")
         if self.observation.noise_std < 0:

@@ -1,0 +1,18 @@
+# Leave one dataset out: hermes. Trains like multisite.yaml on every other source
+# and never sees the multisite dataset hermes, then test with
+#   sigp evaluate --checkpoint checkpoints/lodo/hermes.pt --data /work/shared/data/multisite/hermes
+# Run (on top of the shared recipe and multisite.yaml; lists replace, not merge):
+#   python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml \
+#     --config configs/train/lodo/hermes.yaml
+trainer:
+  default_root_dir: out/train/lodo/hermes
+  logger:
+    class_path: lightning.pytorch.loggers.CSVLogger
+    init_args:
+      save_dir: out/train/lodo/hermes
+      name: csv
+model:
+  export_path: checkpoints/lodo/hermes.pt
+data:
+  split: all
+  data_dirs: [gc, citr, pets2009]

@@ -1,0 +1,37 @@
+# ETH/UCY plus the multisite datasets (OpenTraj conversions in
+# /work/shared/data/multisite, see its README) whose terms allow a committed checkpoint:
+#   gc        Grand Central (first 30 min)  no licence stated
+#   hermes    Juelich corridor experiments  no licence stated
+#   citr      CITR vehicle-crowd clips      no licence stated (cite the paper)
+#   pets2009  PETS 2009 S1-S3, View 001     "free download for ... academic and industrial research"
+# The three without a stated licence are on the same footing as the vendored ETH/UCY
+# data ("no licence is known"), on which the shipped checkpoints are trained already.
+# NOT sdd (Stanford Drone Dataset): CC BY-NC-SA 3.0, non-commercial and share-alike,
+# so no checkpoint trained on it may be committed here (the data module refuses the
+# folder unless allow_noncommercial is set). Cite every source when reporting results.
+#
+# Train on the _train parts of all eight ETH/UCY recordings and, of every multisite
+# recording, the first 80 % of its frames (CITR: 4 of every 5 clips, which are too
+# short to be cut in time); validate on the rest. At most 30000 training and 256
+# validation windows per source (ETH/UCY, gc, hermes, citr, pets2009), evenly
+# strided, so that Grand Central (about 150000 windows) does not crowd out the others.
+# Run (not run for the shipped checkpoints):
+#   python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml
+# elsewhere: add --data.data_dirs_root /path/to/multisite
+trainer:
+  default_root_dir: out/train/multisite
+  logger:
+    class_path: lightning.pytorch.loggers.CSVLogger
+    init_args:
+      save_dir: out/train/multisite
+      name: csv
+model:
+  export_path: checkpoints/multisite.pt
+data:
+  split: all
+  data_dirs_root: /work/shared/data/multisite
+  data_dirs: [gc, hermes, citr, pets2009]
+  val_fraction: 0.2
+  val_by_file: [citr]
+  max_train_windows: 30000
+  max_val_windows: 256
