@@ -20,7 +20,7 @@ from torch import nn
 
 from .kernels import TimeKernel
 from .numerics import eps, safe_norm
-from .posterior import gp_condition_hyper
+from .posterior import gp_condition_shared
 
 
 class Bases(NamedTuple):
@@ -76,6 +76,25 @@ def expand_flexibility(mean: torch.Tensor, cov: torch.Tensor, intent_loglik: tor
     log_w = (intent_loglik.unsqueeze(-1) + log_flex_prior).reshape(batch + [i * s])
     log_w = log_w - torch.logsumexp(log_w, -1, keepdim=True)
     var_k = torch.diagonal(cov_k, dim1=-2, dim2=-1)
+    return Bases(mean_k, cov_k, var_k, log_w, intent_loglik)
+
+
+def expand_flexibility_shared(mean: torch.Tensor, cov: torch.Tensor, intent_loglik: torch.Tensor,
+                              flex: torch.Tensor, log_flex_prior: torch.Tensor) -> Bases:
+    """``expand_flexibility`` for groups of intentions sharing one covariance:
+    means ``(..., G * R, T, 2)`` (group-major), ``cov (..., G, T, T)``; the same result."""
+    i = mean.shape[-3]
+    s = flex.shape[0]
+    t = mean.shape[-2]
+    g = cov.shape[-3]
+    batch = list(mean.shape[:-3])
+    mean_k = mean.unsqueeze(-3).expand(batch + [i, s, t, 2]).reshape(batch + [i * s, t, 2])
+    cov_s = cov.unsqueeze(-3) * flex.view(s, 1, 1)  # shape: (..., G, S, T, T)
+    var_s = torch.diagonal(cov_s, dim1=-2, dim2=-1)  # shape: (..., G, S, T)
+    cov_k = cov_s.unsqueeze(-4).expand(batch + [g, i // g, s, t, t]).reshape(batch + [i * s, t, t])
+    var_k = var_s.unsqueeze(-3).expand(batch + [g, i // g, s, t]).reshape(batch + [i * s, t])
+    log_w = (intent_loglik.unsqueeze(-1) + log_flex_prior).reshape(batch + [i * s])
+    log_w = log_w - torch.logsumexp(log_w, -1, keepdim=True)
     return Bases(mean_k, cov_k, var_k, log_w, intent_loglik)
 
 
@@ -146,9 +165,9 @@ def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor,
     t_fut = future_times(m, horizon, dt, dtype, dev)
     noise = hyper[3].to(dtype).expand(mask.shape)
     t_two = torch.stack((t_hist[-1], t_fut[-1]))
-    free_mean, _, _ = gp_condition_hyper(hyper, t_hist.expand(mask.shape), history - ref.unsqueeze(-2), noise, mask,
-                                         torch.zeros_like(mask), t_two.expand(list(mask.shape[:-1]) + [2]), traceable)
-    return free_mean[..., 0, :] + ref, free_mean[..., 1, :] + ref
+    free_mean, _, _ = gp_condition_shared(hyper, t_hist, (history - ref.unsqueeze(-2)).unsqueeze(-3), noise, mask,
+                                          None, t_two, traceable, False)
+    return free_mean[..., 0, 0, :] + ref, free_mean[..., 0, 1, :] + ref
 
 
 def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor,
@@ -179,24 +198,22 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     centred = history - ref.unsqueeze(-2)
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
-    obs_noise = hyper[3].to(dtype).expand(mask.shape)
     n_int = goals.shape[-2]
-    bshape = list(mask.shape[:-1]) + [n_int]
-    t_cond = torch.cat((t_fut[-1:], t_hist)).expand(bshape + [m + 1])
+    lead = list(mask.shape[:-1])  # (..., n)
+    # the intentions of one pedestrian share times, noises and mask: one factor per pedestrian
+    t_cond = torch.cat((t_fut[-1:], t_hist))  # shape: (C,), C = m + 1
     y_cond = torch.cat(((goals - ref.unsqueeze(-2)).unsqueeze(-2),
-                        centred.unsqueeze(-3).expand(bshape + [m, 2])), -2)
-    goal_var = torch.full(bshape + [1], goal_noise * goal_noise, dtype=dtype, device=dev)
-    n_cond = torch.cat((goal_var, obs_noise.unsqueeze(-2).expand(bshape + [m])), -1)
-    c_mask = torch.cat((torch.ones(bshape + [1], dtype=torch.bool, device=dev),
-                        mask.unsqueeze(-2).expand(bshape + [m])), -1)
-    weighted = torch.cat((torch.zeros(bshape + [1], dtype=torch.bool, device=dev),
-                          torch.ones(bshape + [m], dtype=torch.bool, device=dev)), -1)
-    mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
-                                           t_fut.expand(bshape + [horizon]), traceable)
-    mean = mean + ref.unsqueeze(-2).unsqueeze(-2)
+                        centred.unsqueeze(-3).expand(lead + [n_int, m, 2])), -2)  # shape: (..., n, I, C, 2)
+    goal_var = torch.full(lead + [1], goal_noise * goal_noise, dtype=dtype, device=dev)
+    n_cond = torch.cat((goal_var, hyper[3].to(dtype).expand(mask.shape)), -1)  # shape: (..., n, C)
+    c_mask = torch.cat((torch.ones(lead + [1], dtype=torch.bool, device=dev), mask), -1)
+    weighted = torch.ones(m + 1, dtype=torch.bool, device=dev)
+    weighted[0] = False  # log p(history | goal)
+    mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, c_mask, weighted, t_fut, traceable)
+    mean = mean + ref.unsqueeze(-2).unsqueeze(-2)  # shape: (..., n, I, T, 2); cov (..., n, T, T)
     if log_intent_prior is not None:
         loglik = loglik + log_intent_prior
-    return expand_flexibility(mean, cov, loglik, flex, log_flex_prior)
+    return expand_flexibility_shared(mean, cov.unsqueeze(-3), loglik, flex, log_flex_prior)
 
 
 def goal_frame(history: torch.Tensor, goal: torch.Tensor
@@ -250,30 +267,27 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
     lat = laterals.to(dtype)
     via = (cur.unsqueeze(-2) + 0.5 * unit.unsqueeze(-2) * reach.unsqueeze(-1)).unsqueeze(-2) \
         + perp.unsqueeze(-2).unsqueeze(-2) * lat.view(n_q, 1)  # shape: (..., P, Q, 2)
-    t_via = (t_now + 0.5 * (t_hit - t_now)).unsqueeze(-1).expand(via.shape[:-1])
+    t_via = t_now + 0.5 * (t_hit - t_now)  # shape: (..., P)
     batch = list(cur.shape[:-1])
-    bshape = batch + [n_p, n_q]
-    # conditioning order: history, target at t_hit, target held at the horizon, via (weighted)
-    centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).unsqueeze(-3).expand(bshape + [m, 2])
-    tgt = (target - cur.unsqueeze(-2)).unsqueeze(-2).expand(bshape + [2])
-    y_cond = torch.cat((centred, tgt.unsqueeze(-2), tgt.unsqueeze(-2),
-                        (via - cur.unsqueeze(-2).unsqueeze(-2)).unsqueeze(-2)), -2)
-    t_cond = torch.cat((t_hist.expand(bshape + [m]), t_hit.unsqueeze(-1).expand(bshape).unsqueeze(-1),
-                        t_fut[-1].expand(bshape + [1]), t_via.unsqueeze(-1)), -1)
-    noise = hyper[3].to(dtype)
-    n_cond = torch.cat((noise.expand(bshape + [m]),
-                        torch.full(bshape + [2], goal_noise * goal_noise, dtype=dtype, device=dev),
-                        torch.full(bshape + [1], via_noise * via_noise, dtype=dtype, device=dev)), -1)
-    c_mask = torch.ones(bshape + [m + 3], dtype=torch.bool, device=dev)
-    weighted = torch.zeros(bshape + [m + 3], dtype=torch.bool, device=dev)
-    weighted[..., -1] = True
-    mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
-                                           t_fut.expand(bshape + [horizon]), traceable)
-    mean = mean + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)
+    # conditioning order: history, target at t_hit, target held at the horizon, via (weighted);
+    # the times depend on the speed only: one factor per speed, the laterals its right-hand sides
+    centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).unsqueeze(-3).expand(batch + [n_p, n_q, m, 2])
+    tgt = (target - cur.unsqueeze(-2)).unsqueeze(-2).unsqueeze(-2).expand(batch + [n_p, n_q, 1, 2])
+    y_cond = torch.cat((centred, tgt, tgt, (via - cur.unsqueeze(-2).unsqueeze(-2)).unsqueeze(-2)),
+                       -2)  # shape: (..., P, Q, C, 2), C = m + 3
+    t_cond = torch.cat((t_hist.expand(batch + [n_p, m]), t_hit.unsqueeze(-1), t_fut[-1].expand(batch + [n_p, 1]),
+                        t_via.unsqueeze(-1)), -1)  # shape: (..., P, C)
+    n_cond = torch.cat((hyper[3].to(dtype).expand([m]),
+                        torch.full([2], goal_noise * goal_noise, dtype=dtype, device=dev),
+                        torch.full([1], via_noise * via_noise, dtype=dtype, device=dev)), -1)  # shape: (C,)
+    weighted = torch.zeros(m + 3, dtype=torch.bool, device=dev)
+    weighted[-1] = True
+    mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, None, weighted, t_fut, traceable)
+    mean = mean + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)  # shape: (..., P, Q, T, 2); cov (..., P, T, T)
     loglik = loglik + progress_weight * speeds.to(dtype).view(n_p, 1)
     i = n_p * n_q
-    return expand_flexibility(mean.reshape(batch + [i, horizon, 2]), cov.reshape(batch + [i, horizon, horizon]),
-                              loglik.reshape(batch + [i]), flex, log_flex_prior)
+    return expand_flexibility_shared(mean.reshape(batch + [i, horizon, 2]), cov, loglik.reshape(batch + [i]), flex,
+                                     log_flex_prior)
 
 
 def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
@@ -306,17 +320,15 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
     bshape = batch + [n_e]
     t_hit = (t_hist[-1] + mv[:, 2].clamp_min(dt)).expand(bshape)
     centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).expand(bshape + [m, 2])
-    y_cond = torch.cat((centred, offset.unsqueeze(-2), offset.unsqueeze(-2)), -2)
+    y_cond = torch.cat((centred, offset.unsqueeze(-2), offset.unsqueeze(-2)), -2)  # shape: (..., E, C, 2)
     t_cond = torch.cat((t_hist.expand(bshape + [m]), t_hit.unsqueeze(-1),
                         torch.maximum(t_fut[-1].expand(bshape), t_hit + dt).unsqueeze(-1)), -1)
-    n_cond = torch.cat((hyper[3].to(dtype).expand(bshape + [m]),
-                        torch.full(bshape + [2], goal_noise * goal_noise, dtype=dtype, device=dev)), -1)
-    c_mask = torch.ones(bshape + [m + 2], dtype=torch.bool, device=dev)
-    weighted = torch.zeros(bshape + [m + 2], dtype=torch.bool, device=dev)
-    mean, cov, loglik = gp_condition_hyper(hyper, t_cond, y_cond, n_cond, c_mask, weighted,
-                                           t_fut.expand(bshape + [horizon]), traceable)
-    mean = mean + cur.unsqueeze(-2).unsqueeze(-2)
-    return expand_flexibility(mean, cov, loglik, flex, log_flex_prior)
+    n_cond = torch.cat((hyper[3].to(dtype).expand([m]),
+                        torch.full([2], goal_noise * goal_noise, dtype=dtype, device=dev)), -1)  # shape: (C,)
+    mean, cov, _ = gp_condition_shared(hyper, t_cond, y_cond.unsqueeze(-3), n_cond, None, None, t_fut, traceable)
+    mean = mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2)  # shape: (..., E, T, 2); cov (..., E, T, T)
+    loglik = torch.zeros(bshape, dtype=dtype, device=dev)
+    return expand_flexibility_shared(mean, cov, loglik, flex, log_flex_prior)
 
 
 # Public entry points taking a ``TimeKernel`` module; the ``*_hyper`` twins take

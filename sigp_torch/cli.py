@@ -9,6 +9,7 @@ from typing import List, Optional
 
 import torch
 
+from .cli_types import positive_int
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
 
 
@@ -138,9 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("benchmark", help="time plan() per selection mode on one thread")
     b.add_argument("--json", action="store_true")
     b.add_argument("--sizes", default="1,4,14,32,64,100", help="comma-separated numbers of pedestrians")
-    b.add_argument("--scenes", type=int, default=5, help="random scenes per size")
-    b.add_argument("--repeats", type=int, default=20, help="timed plans per size and mode")
-    b.add_argument("--threads", type=int, default=1)
+    b.add_argument("--scenes", type=positive_int, default=5, help="random scenes per size")
+    b.add_argument("--repeats", type=positive_int, default=20, help="timed plans per size and mode")
+    b.add_argument("--threads", type=positive_int, default=1)
     b.add_argument("--brute-force-limit", dest="brute_force_limit", type=float, default=5e6,
                    help="enumerate all joint bases when L*K^n is at most this")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")

@@ -1,8 +1,10 @@
 """Typed configuration of the planner."""
+import numbers
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Dict, Tuple
 
 import torch
+from numpy import bool_ as np_bool
 
 OVERLAP_MODES = ("pointwise", "paper-joint", "small-radius")
 POINTWISE_METHODS = ("table", "exact")
@@ -107,6 +109,11 @@ class SIGPConfig:
     dtype: str = "float32"
 
     def __post_init__(self) -> None:
+        defaults = _DEFAULTS
+        if defaults is not None:  # every field's type, named (``dt="0.4"``, ``horizon=12.5``); lists -> tuples
+            for f in fields(self):
+                object.__setattr__(self, f.name, _typed(f.name, getattr(self, f.name), getattr(defaults, f.name)))
+
         def bad(name: str, why: str) -> None:
             raise ValueError(f"SIGPConfig.{name}: {why}, got {getattr(self, name)!r}")
 
@@ -191,8 +198,11 @@ class SIGPConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"SIGPConfig: unknown keys {unknown}; valid keys: {sorted(known)}")
-        defaults = cls()
-        return cls(**{k: _typed(k, v, getattr(defaults, k)) for k, v in d.items()})
+        return cls(**d)
+
+
+_DEFAULTS = None
+_DEFAULTS = SIGPConfig()
 
 
 def _typed(name: str, value: Any, default: Any) -> Any:
@@ -201,17 +211,17 @@ def _typed(name: str, value: Any, default: Any) -> Any:
     def bad(what: str) -> ValueError:
         return ValueError(f"SIGPConfig.{name}: expected {what}, got {value!r} ({type(value).__name__})")
 
-    def number(v: Any) -> bool:
-        return isinstance(v, (int, float)) and not isinstance(v, bool)
+    def number(v: Any) -> bool:  # numpy scalars included (numbers.Real)
+        return isinstance(v, numbers.Real) and not isinstance(v, (bool, np_bool))
 
     if isinstance(default, bool):
-        if not isinstance(value, bool):
+        if not isinstance(value, (bool, np_bool)):
             raise bad("true or false")
-        return value
+        return bool(value)
     if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, (bool, np_bool)) or not isinstance(value, numbers.Integral):
             raise bad("an integer")
-        return value
+        return int(value)
     if isinstance(default, float):
         if not number(value):
             raise bad("a number")

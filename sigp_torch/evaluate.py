@@ -366,6 +366,27 @@ def load_windows(data: Optional[str], split: Optional[str], obs: int, pred: int,
     return [ds[i] for i in range(len(ds))]
 
 
+def keep_freed_memory(threshold: int = 1 << 28) -> bool:
+    """Ask glibc's ``malloc`` to keep freed blocks below ``threshold`` bytes
+    instead of returning them to the system (``mallopt`` ``M_MMAP_THRESHOLD``
+    and ``M_TRIM_THRESHOLD``): every batch allocates the same large temporary
+    tensors, and handing their pages back and faulting them in again cost
+    about 15 % of ``sigp evaluate``'s time (sys time and 25 M page faults on
+    univ). The process keeps its peak heap instead. False where it is not
+    glibc (then nothing changes)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    trim = bool(mallopt(m_trim_threshold, 4 * int(threshold)))
+    # older glibc caps the mmap threshold at 32 MiB
+    return trim and bool(mallopt(m_mmap_threshold, int(threshold)) or mallopt(m_mmap_threshold, 1 << 25))
+
+
 def train_overlap_note(checkpoint: Optional[str], windows: Sequence[Any]) -> Optional[Dict[str, Any]]:
     """``data.provenance.train_overlap`` of a checkpoint (``None``: the default)
     and the files of ``windows``: ``None`` when they share no recording."""
@@ -413,6 +434,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     if args.threads:
         torch.set_num_threads(int(args.threads))
+    keep_freed_memory()
     planner = load_planner(args.checkpoint)
     if args.pred != planner.config.horizon:
         print(f"sigp evaluate: --pred {args.pred} differs from the checkpoint's horizon "

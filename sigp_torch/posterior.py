@@ -6,9 +6,16 @@ goals or via-points, each with its own noise and a bool mask), predict ``T``
 future times, and return the log-likelihood of the points flagged as
 *weighted* given the points before them (the basis weight of SIGP.md
 section 3). Masked points are decoupled exactly (identity rows), never imputed.
+
+``gp_condition_shared`` is the same posterior for ``R`` trajectories that
+share their conditioning times, noises and masks (the intentions of one
+agent differ only in where their goal or via-point lies): one kernel matrix,
+one Cholesky factor and one covariance for all ``R``, the ``R`` right-hand
+sides solved together. Its results equal ``gp_condition_hyper`` on each
+trajectory (the same factor and products; measured bit-identical on CPU).
 """
 import math
-from typing import Tuple
+from typing import Optional, Tuple
 
 import torch
 
@@ -65,4 +72,76 @@ def gp_condition_hyper(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch.
     per_point = -0.5 * (alpha * alpha).sum(-1) - 2.0 * torch.log(diag) - math.log(2.0 * math.pi)
     use = (mask & weighted).to(dtype)
     loglik = (per_point * use).sum(-1)
+    return mean, cov, loglik
+
+
+def gp_condition_shared(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch.Tensor, noise_var: torch.Tensor,
+                        mask: Optional[torch.Tensor], weighted: Optional[torch.Tensor], t_pred: torch.Tensor,
+                        traceable: bool = False, with_cov: bool = True
+                        ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Posterior of ``R`` 2-D trajectories sharing times, noises and masks.
+
+    Args:
+        hyper: ``(4,)`` kernel hyperparameters (``TimeKernel.hyper()``).
+        t_cond: ``(..., C)`` times of the conditioning points (leading dims
+            broadcast: ``(C,)`` for times shared by every agent).
+        y_cond: ``(..., R, C, 2)`` the ``R`` trajectories' points (centred).
+        noise_var: ``(..., C)`` per-point noise variance (m^2), > 0.
+        mask: ``(..., C)`` bool, True where the point exists; None: all exist.
+        weighted: ``(..., C)`` bool, the points counted in the log-likelihood
+            (as ``gp_condition_hyper``); None: none (log-likelihood 0).
+        t_pred: ``(..., T)`` prediction times (leading dims broadcast).
+        traceable: Cholesky without Python branches (``numerics.cholesky_jitter``).
+        with_cov: False skips the covariance (returned as an empty tensor).
+
+    Returns:
+        mean ``(..., R, T, 2)``, covariance ``(..., T, T)`` (per coordinate, the
+        same for all ``R``), log-likelihood ``(..., R)``; each equal to
+        ``gp_condition_hyper`` of that trajectory.
+    """
+    dtype = y_cond.dtype
+    c = t_cond.shape[-1]
+    r = y_cond.shape[-3]
+    lead = list(y_cond.shape[:-3])
+    # one kernel matrix over conditioning and prediction times (the same entries as three calls)
+    t_pred_b = t_pred
+    if t_pred.dim() < t_cond.dim():
+        t_pred_b = t_pred.expand(list(t_cond.shape[:-1]) + [t_pred.shape[-1]])
+    elif t_cond.dim() < t_pred.dim():
+        t_cond = t_cond.expand(list(t_pred.shape[:-1]) + [c])
+    k_all = time_kernel(torch.cat((t_cond, t_pred_b), -1), torch.cat((t_cond, t_pred_b), -1), hyper)
+    k_cc = k_all[..., :c, :c]  # shape: (..., C, C)
+    k_pc = k_all[..., c:, :c]  # shape: (..., T, C)
+    if mask is not None:
+        maskf = mask.to(dtype)  # shape: (..., C)
+        both = maskf.unsqueeze(-1) * maskf.unsqueeze(-2)
+        k_cc = k_cc * both + torch.diag_embed(noise_var * maskf + (1.0 - maskf))
+        y = y_cond * maskf.unsqueeze(-2).unsqueeze(-1)
+        k_pc = k_pc * maskf.unsqueeze(-2)
+    else:
+        k_cc = k_cc + torch.diag_embed(noise_var)
+        y = y_cond
+    chol = cholesky_jitter(k_cc, traceable)  # shape: (..., C, C)
+    # the R right-hand sides side by side: (..., C, R * 2)
+    y2 = y.transpose(-3, -2).reshape(lead + [c, r * 2])
+    alpha = torch.linalg.solve_triangular(chol, y2, upper=False)  # shape: (..., C, 2R)
+    v = torch.linalg.solve_triangular(chol, k_pc.transpose(-1, -2), upper=False)  # shape: (..., C, T)
+    vt = v.transpose(-1, -2)
+    a3 = alpha.reshape(lead + [c, r, 2]).transpose(-3, -2)  # shape: (..., R, C, 2)
+    # broadcast over R (the batched product of gp_condition_hyper, the same sums)
+    mean = vt.unsqueeze(-3) @ a3  # shape: (..., R, T, 2)
+    if with_cov:
+        cov = k_all[..., c:, c:] - vt @ v  # shape: (..., T, T)
+        cov = 0.5 * (cov + cov.transpose(-1, -2))
+    else:
+        cov = torch.zeros([0], dtype=dtype, device=y_cond.device)
+    if weighted is None:
+        return mean, cov, torch.zeros(lead + [r], dtype=dtype, device=y_cond.device)
+    diag = torch.diagonal(chol, dim1=-2, dim2=-1)  # shape: (..., C)
+    per_point = -0.5 * (a3 * a3).sum(-1) - 2.0 * torch.log(diag).unsqueeze(-2) - math.log(2.0 * math.pi)
+    if mask is not None:
+        use = (mask & weighted).to(dtype)
+    else:
+        use = weighted.to(dtype)
+    loglik = (per_point * use.unsqueeze(-2)).sum(-1)  # shape: (..., R)
     return mean, cov, loglik

@@ -266,3 +266,13 @@ def test_history_spacing_other_than_dt_warns():
         planner.plan(rh, goal, peds, history_dt=0.42)  # within 10%
     with pytest.raises(ValueError, match="history_dt"):
         planner.plan(rh, goal, peds, history_dt=-1.0)
+
+
+@pytest.mark.parametrize("kw, needle", [({"dt": "0.4"}, "SIGPConfig.dt: expected a number"),
+                                        ({"horizon": 12.5}, "SIGPConfig.horizon: expected an integer"),
+                                        ({"overlap": 3}, "SIGPConfig.overlap: expected a string"),
+                                        ({"robot_speeds": [0.5, "x"]}, "SIGPConfig.robot_speeds")])
+def test_config_type_errors_name_the_field(kw, needle):
+    with pytest.raises(ValueError, match=needle):
+        SIGPConfig(**kw)
+    assert SIGPConfig(max_speed=np.float32(1.5), horizon=np.int64(10)).horizon == 10  # numpy scalars are fine

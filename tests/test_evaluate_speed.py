@@ -141,3 +141,11 @@ def test_batch_order_puts_windows_with_an_ego_first_and_groups_crowd_sizes(setup
     assert has == sorted(has, reverse=True)
     sizes = [int(windows[i].mask[:, :8].any(-1).sum()) for i, h in zip(order, has) if h]
     assert sizes == sorted(sizes)
+
+
+def test_keep_freed_memory_is_harmless(setup):
+    planner, heur, windows = setup
+    sub = windows[:20]
+    before = ev.evaluate_windows(sub, planner, 8, progress=False, untrained=heur)
+    assert isinstance(ev.keep_freed_memory(), bool)
+    assert ev.evaluate_windows(sub, planner, 8, progress=False, untrained=heur) == before

@@ -300,3 +300,28 @@ def test_runner_rejects_bad_commands_and_steps_past_the_end():
     assert runner.step([0.0, 1.0]) and runner.done and runner.result().status == "timeout"
     with pytest.raises(RuntimeError, match="over"):
         runner.step([0.0, 1.0])
+
+
+def test_unicycle_profile_env_takes_v_omega_and_passes_check_env():
+    import math
+
+    from gymnasium.utils.env_checker import check_env
+
+    from sigp_torch.sim.gym_env import CrowdNavEnv
+
+    env = CrowdNavEnv("circle_crossing", robot="differential_drive", max_steps=20)
+    check_env(env, skip_render_check=True)
+    assert env.action_space.low.tolist() == [0.0, -1.5] and env.action_space.high.tolist() == [0.8, 1.5]
+    obs, _ = env.reset(seed=3)
+    h0 = float(obs["robot_heading"][0])
+    p0 = obs["robot_position"].copy()
+    obs, *_ = env.step([0.5, 1.0])  # from rest: 0.5 m/s is capped at max_acceleration * dt; turn 1 rad/s
+    dt = env.scenario.dt
+    lin = min(0.5, 1.0 * dt)
+    want = p0 + (lin / 1.0) * np.array([math.sin(h0 + dt) - math.sin(h0), math.cos(h0) - math.cos(h0 + dt)])
+    np.testing.assert_allclose(obs["robot_position"], want, atol=1e-12)
+    assert float(obs["robot_heading"][0]) == pytest.approx(h0 + 1.0 * dt)
+    obs, *_ = env.step([5.0, -9.0])  # clipped to the profile: omega to -1.5 rad/s, v by the acceleration
+    assert float(obs["robot_heading"][0]) == pytest.approx(h0 + 1.0 * dt - 1.5 * dt)
+    speed = float(np.hypot(*obs["robot_velocity"]))  # the mean velocity over the arc: at most 2 a dt
+    assert lin < speed <= 2 * 1.0 * dt + 1e-9

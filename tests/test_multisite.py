@@ -154,6 +154,9 @@ def test_noncommercial_folders_are_refused(tmp_path):
     with pytest.raises(ValueError, match="non-commercial"):
         _dm(split=None, data_dirs=[str(tmp_path / "sdd")]).setup("fit")
     _dm(split=None, data_dirs=[str(tmp_path / "sdd")], allow_noncommercial=True).setup("fit")
+    _walkers(tmp_path / "ok" / "w.txt")
+    with pytest.raises(ValueError, match="non-commercial"):  # nested inside a folder of datasets
+        _dm(split=None, data_dirs=[str(tmp_path)]).setup("fit")
     with pytest.raises(ValueError, match="no data"):
         _dm(split=None)
 

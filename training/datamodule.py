@@ -96,9 +96,11 @@ class ETHUCYDataModule(pl.LightningDataModule):
         batch_size, val_batch_size: windows per batch.
         train_windows_per_epoch: draw this many training windows at random
             every epoch (default: all, shuffled).
-        max_train_windows, max_val_windows: keep an evenly strided subset of
-            at most this many windows *per source* (so that one large dataset
-            does not crowd out the others; with one source: in all).
+        max_train_windows, max_val_windows: keep at most this many windows
+            in all, shared evenly by the sources: each keeps an evenly strided
+            subset of at most ``ceil(max / number of sources)`` (so that one
+            large dataset does not crowd out the others; a smaller source's
+            unused share is not passed on; with one source: as before).
         num_workers: DataLoader workers.
         seed: seed of the per-epoch subsets.
         data_root: folder of the raw ETH/UCY parts (default: the vendored data).
@@ -131,16 +133,26 @@ class ETHUCYDataModule(pl.LightningDataModule):
         self.train_set: Optional[WindowList] = None
         self.val_set: Optional[WindowList] = None
         self._files: Dict[str, List[str]] = {}
+        self._recordings: Dict[str, List[Recording]] = {}
 
     def _dirs(self) -> List[Path]:
         h = self.hparams
         root = Path(h.data_dirs_root) if h.data_dirs_root else None
-        dirs = [root / d if root is not None else Path(d) for d in (h.data_dirs or [])]
-        for d in dirs:
-            if not h.allow_noncommercial and d.name.lower() in NONCOMMERCIAL:
-                raise ValueError(f"ETHUCYDataModule: {d} is licensed for non-commercial use only (CC BY-NC-SA); "
-                                 "set allow_noncommercial=true to train on it anyway (never commit that model)")
-        return dirs
+        return [root / d if root is not None else Path(d) for d in (h.data_dirs or [])]
+
+    def _read(self, d: Path) -> List[Recording]:
+        """The recordings of folder ``d`` (read once), refusing ``NONCOMMERCIAL`` folders."""
+        if str(d) not in self._recordings:
+            recs = load_recordings(d)
+            for r in recs:
+                parts = [q.lower() for q in r.path.resolve().relative_to(d.resolve().parent).parts]
+                bad = [q for q in NONCOMMERCIAL if q in parts]
+                if bad and not self.hparams.allow_noncommercial:
+                    raise ValueError(f"ETHUCYDataModule: {r.path} ({bad[0]}) is licensed for non-commercial use only "
+                                     "(CC BY-NC-SA); set allow_noncommercial=true to train on it anyway (never "
+                                     "commit that model)")
+            self._recordings[str(d)] = recs
+        return self._recordings[str(d)]
 
     def sources(self, part: str) -> List[Tuple[str, List[Any]]]:
         """``(name, recordings or files)`` of each source for ``part`` (``train`` / ``val``)."""
@@ -150,7 +162,7 @@ class ETHUCYDataModule(pl.LightningDataModule):
             out.append(("eth_ucy", list(get_split(h.split, h.data_root)[part])))
         by_file = set(h.val_by_file or [])
         for d in self._dirs():
-            recs = load_recordings(d)
+            recs = self._read(d)
             if d.name in by_file:  # every k-th file (by name) is validation data
                 k = max(2, int(round(1.0 / h.val_fraction))) if h.val_fraction > 0 else 0
                 val = [k > 0 and i % k == k - 1 for i in range(len(recs))]

@@ -12,9 +12,11 @@
 #
 # Train on the _train parts of all eight ETH/UCY recordings and, of every multisite
 # recording, the first 80 % of its frames (CITR: 4 of every 5 clips, which are too
-# short to be cut in time); validate on the rest. At most 30000 training and 256
-# validation windows per source (ETH/UCY, gc, hermes, citr, pets2009), evenly
-# strided, so that Grand Central (about 150000 windows) does not crowd out the others.
+# short to be cut in time); validate on the rest. The window caps are shared evenly
+# by the sources (ETH/UCY, gc, hermes, citr, pets2009): at most 30000 training and 256
+# validation windows each, evenly strided, so that Grand Central (141416 training
+# windows) does not crowd out the others (ETH/UCY 30553, hermes 20945, pets2009 5440,
+# citr 1299; the leave-one-out configs share the same totals among four sources).
 # Run (not run for the shipped checkpoints):
 #   python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml
 # elsewhere: add --data.data_dirs_root /path/to/multisite
@@ -33,5 +35,5 @@ data:
   data_dirs: [gc, hermes, citr, pets2009]
   val_fraction: 0.2
   val_by_file: [citr]
-  max_train_windows: 30000
-  max_val_windows: 256
+  max_train_windows: 150000  # 5 sources: at most 30000 each
+  max_val_windows: 1280  # at most 256 each

@@ -205,6 +205,17 @@ def _parse_float(token: str, what: str, where: str) -> float:
     return value
 
 
+def _lines(fh, path: Path):
+    """``(line number, text)`` of a binary file read as UTF-8 line by line; another
+    encoding is a ``ValueError`` naming the first line that is not UTF-8."""
+    for lineno, raw in enumerate(fh, start=1):
+        try:
+            yield lineno, raw.decode("utf-8-sig" if lineno == 1 else "utf-8")  # a leading BOM is dropped
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{path}, line {lineno}: not UTF-8 text (byte 0x{raw[err.start]:02x}); "
+                             f"save the file as UTF-8 or plain ASCII") from None
+
+
 def load_recording(path: PathLike) -> Recording:
     """Read one ``frame ped x y`` file (tab-, space-, comma- or semicolon-separated; ids may be floats).
 
@@ -218,8 +229,8 @@ def load_recording(path: PathLike) -> Recording:
     peds: list[int] = []
     xy: list[tuple[float, float]] = []
     lines: list[int] = []
-    with open(path, encoding="utf-8") as fh:
-        for lineno, line in enumerate(fh, start=1):
+    with open(path, "rb") as fh:
+        for lineno, line in _lines(fh, path):
             tokens = line.replace(",", " ").replace(";", " ").split()
             if not tokens:
                 continue

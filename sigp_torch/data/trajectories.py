@@ -55,7 +55,7 @@ from .windows import Window, WindowBatch, WindowSummary, collate_windows  # noqa
 class _Grid:
     """Dense (ped, step) layout of one recording on its frame grid."""
 
-    def __init__(self, rec: Recording, frame_step: int, seq_len: int):
+    def __init__(self, rec: Recording, frame_step: int, seq_len: int, stride: int = 1):
         if frame_step <= 0:
             raise ValueError(f"frame_step must be positive, got {frame_step}")
         f0 = int(rec.frames.min())
@@ -73,7 +73,7 @@ class _Grid:
         self.path = str(rec.path)
         self.f0 = f0
         self.step = frame_step
-        g = off // frame_step
+        g = self._compressed_steps(off // frame_step, seq_len, stride)
         self.num_steps = int(g.max()) + 1
         self.peds, p = np.unique(rec.ped_ids, return_inverse=True)
         n_p, n_g = self.peds.shape[0], self.num_steps
@@ -89,9 +89,32 @@ class _Grid:
         self.n_obs = cs[:, n_g]
         self.last = n_g - 1 - np.argmax(self.present[:, ::-1], axis=1)
 
+    def _compressed_steps(self, steps: np.ndarray, seq_len: int, stride: int) -> np.ndarray:
+        """Grid steps with long empty stretches shortened, so that memory follows the rows,
+        not the frame range (a file with a huge frame gap would allocate frames x people).
+
+        A stretch of ``e`` steps in which nobody is present becomes ``c`` steps,
+        ``seq_len <= c < seq_len + stride`` with ``c = e (mod stride)``: no window fits
+        in it either way, every window reaching into it is rejected for the same
+        reason, and the strided start times keep their phase, so the windows and
+        the summary are those of the full grid. ``frame_of_step`` maps the
+        compressed steps back to frame ids.
+        """
+        occupied = np.unique(steps)
+        empty = np.diff(occupied) - 1
+        long_ = empty > seq_len + stride
+        short = np.where(long_, empty - stride * ((empty - seq_len) // stride), empty)
+        new_occ = np.concatenate(([0], np.cumsum(short + 1))).astype(np.int64)
+        frame_of = np.empty(int(new_occ[-1]) + 1, dtype=np.int64)
+        # every compressed step: the frame of its occupied step plus the steps after it
+        owner = np.searchsorted(new_occ, np.arange(frame_of.shape[0]), side="right") - 1
+        frame_of[:] = self.f0 + self.step * (occupied[owner] + (np.arange(frame_of.shape[0]) - new_occ[owner]))
+        self.frame_of_step = frame_of
+        return new_occ[np.searchsorted(occupied, steps)]
+
 
 def _frames_of(grid: _Grid, s: int, seq_len: int) -> np.ndarray:
-    return grid.f0 + grid.step * (s + np.arange(seq_len, dtype=np.int64))
+    return grid.frame_of_step[s + np.arange(seq_len, dtype=np.int64)]
 
 
 class TrajectoryWindows(torch.utils.data.Dataset):
@@ -179,7 +202,7 @@ class TrajectoryWindows(torch.utils.data.Dataset):
             scene=grid.scene,
             recording=grid.name,
             path=grid.path,
-            start_frame=grid.f0 + grid.step * s,
+            start_frame=int(grid.frame_of_step[s]),
             obs_len=self.obs_len,
             pred_len=self.pred_len,
             dt=self._dts[gi],
@@ -204,7 +227,7 @@ def _build(source, obs_len, pred_len, frame_step, stride, kind, max_neighbours, 
         raise ValueError(f"max_neighbours must be >= 0 or None, got {max_neighbours}")
     recs = _as_recordings(source)
     t = obs_len + pred_len
-    grids = [_Grid(r, frame_step, t) for r in recs]
+    grids = [_Grid(r, frame_step, t, stride) for r in recs]
     reasons = (
         [REJECT_TOO_SHORT, REJECT_GAP, REJECT_TRACK_ENDS] if kind == "focal" else [REJECT_NO_COMPLETE]
     )

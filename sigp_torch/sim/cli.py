@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
+from ..cli_types import positive_int  # noqa: E402
+
 __all__ = ["add_subcommands", "main", "format_table", "results_json", "ProgressBar"]
 
 
@@ -195,7 +197,7 @@ def _tuplify(x: Any) -> Any:
 
 def _add_run_args(p: argparse.ArgumentParser, *, demo: bool) -> None:
     p.add_argument("--seed", type=int, default=0, help="run seed (episode i uses a seed derived from it)")
-    p.add_argument("--workers", type=int, default=(min(2, os.cpu_count() or 1) if demo else 1),
+    p.add_argument("--workers", type=positive_int, default=(min(2, os.cpu_count() or 1) if demo else 1),
                    help="episodes in parallel processes")
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
                    help="machine-readable results (stdout when no PATH is given)")
@@ -223,7 +225,7 @@ def add_subcommands(subparsers) -> None:
                      "20 goal-changing humans seen within 5 m")
     sim.add_argument("--planner", default="sigp",
                      help=f"comma-separated planners ({', '.join(planner_names())})")
-    sim.add_argument("--episodes", type=int, default=10)
+    sim.add_argument("--episodes", type=positive_int, default=10)
     sim.add_argument("--visible", action=argparse.BooleanOptionalAction, default=None,
                      help="the humans see the robot and avoid it (ORCA crowds: as one of their agents; "
                      "social-force crowds: it repels them; default: the scenario's setting)")
@@ -256,7 +258,7 @@ def add_subcommands(subparsers) -> None:
         help="circle_crossing: sigp vs predict-then-act vs orca, table and pictures",
         description="A short comparison on circle_crossing (writes pictures to --out).",
     )
-    demo.add_argument("--episodes", type=int, default=20)
+    demo.add_argument("--episodes", type=positive_int, default=20)
     demo.add_argument("--out", default="out/demo", help="directory for the pictures and results.json")
     demo.add_argument("--planner", default="sigp,predict-then-act,orca", help=argparse.SUPPRESS)
     demo.add_argument("--max-steps", type=int, default=None, help=argparse.SUPPRESS)

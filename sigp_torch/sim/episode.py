@@ -264,13 +264,40 @@ class EpisodeRunner:
 
         lin, ang = unicycle_command(torch.tensor(v, dtype=torch.float64), torch.tensor(head, dtype=torch.float64),
                                     float(r.max_speed), float(r.max_angular_speed), dt)
-        lin, ang = float(lin), float(ang)
+        return self._arc(head, float(lin), float(ang))
+
+    def _arc(self, head: float, lin: float, ang: float) -> tuple[np.ndarray, float]:
+        """Mean velocity over the step and the heading after it, driving ``lin`` m/s
+        while turning ``ang`` rad/s from ``head`` (exact on the arc)."""
+        dt = self.dt
         new = head + ang * dt
-        if abs(ang) > 1e-9:  # exact displacement on the arc, as a mean velocity over the step
+        if abs(ang) > 1e-9:
             disp = (lin / ang) * np.array([math.sin(new) - math.sin(head), math.cos(head) - math.cos(new)])
         else:
             disp = lin * dt * np.array([math.cos(head), math.sin(head)])
         return disp / dt, new
+
+    def step_unicycle(self, linear: float, angular: float) -> bool:
+        """Drive a unicycle robot directly with ``(v, omega)`` (m/s, rad/s) for one step:
+        ``v`` clipped to ``[0, max_speed]`` and its change to ``max_acceleration * dt``,
+        ``omega`` to ``+-max_angular_speed``; returns :attr:`done`."""
+        r = self.scenario.robot
+        if r.kinematics != "unicycle":
+            raise ValueError("step_unicycle: the scenario's robot is not a unicycle (robot.kinematics)")
+        if self.done:
+            raise RuntimeError("EpisodeRunner.step_unicycle: the episode is over (done)")
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            raise ValueError(f"(v, omega) must be finite, got ({linear!r}, {angular!r})")
+        k = self.k
+        head = float(self.robot_heading[k])
+        lin = min(max(float(linear), 0.0), float(r.max_speed))
+        if r.max_acceleration is not None:
+            cur = float(np.hypot(*self.robot_vel[k]))
+            cap = r.max_acceleration * self.dt
+            lin = min(max(lin, cur - cap), cur + cap)
+        w = float(r.max_angular_speed)
+        v, heading = self._arc(head, lin, min(max(float(angular), -w), w))
+        return self._advance(v, heading)
 
     def step(self, command: Any) -> bool:
         """Drive with the velocity ``command`` (2,) m/s (speed-limited by
@@ -283,9 +310,12 @@ class EpisodeRunner:
             raise ValueError(f"command must be a finite velocity of shape (2,), got {command!r}") from None
         if v.shape != (2,) or not np.all(np.isfinite(v)):
             raise ValueError(f"command must be a finite velocity of shape (2,), got {v!r}")
-        v = self.limit(v)
+        v, heading = self._dynamics(self.limit(v))
+        return self._advance(v, heading)
+
+    def _advance(self, v: np.ndarray, heading: float) -> bool:
+        """Move the robot with the achieved velocity ``v`` (and ``heading``), then the crowd."""
         k, dt = self.k, self.dt
-        v, heading = self._dynamics(v)
         self.crowd.step(k, self.robot_pos[k], self.robot_vel[k], v)
         self.robot_pos[k + 1] = self.robot_pos[k] + v * dt
         self.robot_vel[k + 1] = v

@@ -47,6 +47,13 @@ in index order. ``info["people_ids"]`` (N,) names each slot's person (-1:
 empty). The position/velocity bounds (:data:`BOUND`) are finite stand-ins for
 "unbounded"; values are never clipped.
 
+Robot profiles: ``robot="differential_drive"`` (``configs/robots``, or a YAML
+path) gives the robot that profile's body and dynamics (as ``sigp simulate
+--robot``). A ``unicycle`` robot takes ``(v, omega)`` actions (``Box([0,
+-w_max], [v_max, w_max])``, m/s and rad/s, clipped like the simulator's
+:meth:`~sigp_torch.sim.episode.EpisodeRunner.step_unicycle`) and its
+observation gains ``robot_heading`` (1,) rad.
+
 Action: the robot's velocity (2,) m/s, float64, ``Box(-v_max, v_max)``; like
 every controller's command its speed is scaled down to ``robot.max_speed``
 (:meth:`~sigp_torch.sim.episode.EpisodeRunner.limit`). An action of another
@@ -124,7 +131,15 @@ class CrowdNavEnv(gym.Env):
         max_people: Optional[int] = None,
         render_mode: Optional[str] = None,
         render_size: tuple[int, int] = (480, 480),
+        robot: Optional[str] = None,
     ) -> None:
+        if robot is not None:  # a robot profile's body and dynamics (configs/robots; overrides still win)
+            from .cli import _robot_items
+
+            items, _ = _robot_items(robot)
+            prof = {k: v for k, v in (i.split("=", 1) for i in items)}
+            prof = {k: (v if k == "robot.kinematics" else float(v)) for k, v in prof.items()}
+            overrides = {**prof, **(overrides or {})}
         if isinstance(scenario, Scenario):
             if overrides:
                 raise ValueError("overrides: only with a scenario name or path, not a Scenario object")
@@ -150,7 +165,12 @@ class CrowdNavEnv(gym.Env):
         self.render_size = (w, h)
         self.metadata = {**self.metadata, "render_fps": 1.0 / scn.dt}
         vmax = float(scn.robot.max_speed)
-        self.action_space = spaces.Box(-vmax, vmax, shape=(2,), dtype=np.float64)
+        self.unicycle = scn.robot.kinematics == "unicycle"
+        if self.unicycle:  # (v, omega): forward speed (m/s) and turn rate (rad/s)
+            w = float(scn.robot.max_angular_speed)
+            self.action_space = spaces.Box(np.array([0.0, -w]), np.array([vmax, w]), dtype=np.float64)
+        else:
+            self.action_space = spaces.Box(-vmax, vmax, shape=(2,), dtype=np.float64)
 
         def box(*shape: int) -> spaces.Box:
             return spaces.Box(-BOUND, BOUND, shape=shape, dtype=np.float64)
@@ -163,6 +183,7 @@ class CrowdNavEnv(gym.Env):
             "people_velocity": box(N, 2),
             "people_mask": spaces.MultiBinary(N),
             "people_velocity_mask": spaces.MultiBinary(N),
+            **({"robot_heading": spaces.Box(-BOUND, BOUND, shape=(1,), dtype=np.float64)} if self.unicycle else {}),
         })
         self.runner: Optional[EpisodeRunner] = None
         self.result: Optional[EpisodeResult] = None
@@ -190,14 +211,18 @@ class CrowdNavEnv(gym.Env):
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(f"action must be a velocity of shape (2,) (m/s), got {action!r}") from None
+        what = "(v, omega) in m/s and rad/s" if self.unicycle else "a velocity in m/s"
         if a.shape != (2,):
-            raise ValueError(f"action must have shape (2,) (a velocity in m/s), got shape {a.shape}")
+            raise ValueError(f"action must have shape (2,) ({what}), got shape {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()}")
         reward = 0.0
         if not r.done:
             before = float(np.hypot(*(r.robot_pos[r.k] - r.layout.robot_goal)))
-            r.step(a)
+            if self.unicycle:
+                r.step_unicycle(float(a[0]), float(a[1]))
+            else:
+                r.step(a)
             after = float(np.hypot(*(r.robot_pos[r.k] - r.layout.robot_goal)))
             reward = before - after
             if r.done:
@@ -281,6 +306,7 @@ class CrowdNavEnv(gym.Env):
             "people_velocity": vel_s,
             "people_mask": mask,
             "people_velocity_mask": vmask,
+            **({"robot_heading": np.array([r.robot_heading[k]], np.float64)} if self.unicycle else {}),
         }
 
     def _info(self) -> dict[str, Any]:

@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
+from ..cli_types import positive_int
+
 #: The run seed this project tunes its defaults at (reports use other seeds).
 TUNING_SEED = 500
 
@@ -93,9 +95,9 @@ def add_subcommand(subparsers) -> None:
     p.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", required=True,
                    help="a SIGPConfig field and its candidate values (repeatable)")
     p.add_argument("--sigp", action="append", metavar="KEY=VALUE", help="fixed SIGPConfig override (repeatable)")
-    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--episodes", type=positive_int, default=100)
     p.add_argument("--seed", type=int, default=TUNING_SEED, help=f"tuning run seed (default {TUNING_SEED})")
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--workers", type=positive_int, default=1)
     p.add_argument("--json", default=None, metavar="PATH", help="write every row as JSON")
     p.set_defaults(func=cmd_tune)
 
