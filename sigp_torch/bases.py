@@ -233,7 +233,8 @@ def goal_frame(history: torch.Tensor, goal: torch.Tensor
 def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
                       max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
                       via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
-                      progress_weight: float = 0.0, traceable: bool = False) -> Bases:
+                      progress_weight: float = 0.0, traceable: bool = False,
+                      frame: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = None) -> Bases:
     """Bases of the robot: its goal through lateral via-points at several speeds.
 
     Args:
@@ -244,6 +245,7 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
         goal_noise, via_noise: std (m) of the target and via pseudo-observations.
         progress_weight: log-prior ``progress_weight * speed`` per intention,
             the robot's preference for progress (0: none).
+        frame: ``goal_frame(history, goal)`` if already computed.
 
     Returns:
         ``Bases`` with ``(..., L, T, 2)`` means, ``L = P * Q * S``, intention
@@ -252,7 +254,9 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
-    cur, dist, unit, perp = goal_frame(history, goal)
+    if frame is None:
+        frame = goal_frame(history, goal)
+    cur, dist, unit, perp = frame
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
     t_now = t_hist[-1]
@@ -292,7 +296,8 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
 
 def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
                         moves: torch.Tensor, goal_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
-                        traceable: bool = False) -> Bases:
+                        traceable: bool = False,
+                        frame: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = None) -> Bases:
     """Evasive fallback bases of the robot: brake, back off, step aside.
 
     Args:
@@ -302,6 +307,7 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
             towards its goal and ``left`` metres to its left ``time`` seconds
             from now, then holding there (``(0, 0, t)``: brake to a stop).
             Without a goal direction (at the goal) every move is a stop.
+        frame: ``goal_frame(history, goal)`` if already computed.
 
     Returns:
         ``Bases`` ``(..., E * S, T, 2)``; the log-weight is the flexibility
@@ -310,7 +316,9 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
-    cur, _, unit, perp = goal_frame(history, goal)
+    if frame is None:
+        frame = goal_frame(history, goal)
+    cur, _, unit, perp = frame
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
     mv = moves.to(dtype)

@@ -40,12 +40,13 @@ def cmd_plan(args) -> int:
     from .scenes import demo_scene
 
     planner = _planner(args)
+    warm = planner.warmup()  # the one-off first-call cost, so that the time printed is a plan's
     rh, goal, peds, mask = demo_scene(planner.config.torch_dtype)
     out = planner.plan(rh, goal, peds, mask)
     result = {"velocity": out.velocity.tolist(), "robot_basis": int(out.robot_basis),
               "ped_bases": out.ped_bases.tolist(), "score": float(out.score),
               "log_normaliser": float(out.log_normaliser), "method": out.method,
-              "robot_mean": out.robot_mean.tolist(), "seconds": out.seconds,
+              "robot_mean": out.robot_mean.tolist(), "seconds": out.seconds, "warmup_seconds": warm,
               "objective": OBJECTIVES[planner.config.selection],
               "config": {k: getattr(planner.config, k) for k in ("overlap", "selection", "pointwise_method")}}
     if args.json:
@@ -54,7 +55,7 @@ def cmd_plan(args) -> int:
         v = result["velocity"]
         print(f"velocity ({v[0]:+.3f}, {v[1]:+.3f}) m/s  robot basis {result['robot_basis']}  "
               f"pedestrian bases {result['ped_bases']}  score {result['score']:.3f}  [{result['method']}] "
-              f"in {1e3 * out.seconds:.2f} ms")
+              f"in {1e3 * out.seconds:.2f} ms (after a {warm:.2f} s warm-up)")
         print(f"score = {result['objective']}")
     return 0
 

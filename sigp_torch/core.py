@@ -22,10 +22,11 @@ from typing import NamedTuple, Optional, Tuple
 
 import torch
 
-from .bases import Bases, constant_velocity_estimate_hyper, evasive_bases_hyper, pedestrian_bases_hyper, \
+from .bases import Bases, constant_velocity_estimate_hyper, evasive_bases_hyper, goal_frame, pedestrian_bases_hyper, \
     robot_bases_hyper
-from .overlap import _per_step, _reach_for, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps
-from .numerics import eps, safe_norm
+from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, \
+    sparse_pointwise
+from .numerics import eps, logsumexp_dim, safe_norm
 from .select import joint_score, logsumexp_star, select_sampled, star_pick, star_scores
 
 
@@ -142,13 +143,14 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     """Regular robot bases ``(B, L, ...)`` then, ``with_evasive``, the evasive ones ``(B, E, ...)``."""
     m_r = min(s.robot_history, rh.shape[-2])
     rh = rh[..., rh.shape[-2] - m_r:, :]
+    frame = goal_frame(rh, rg)  # shared by both kinds of bases
     robot = robot_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.max_speed, p.robot_speeds,
                               p.robot_laterals, s.robot_goal_noise, s.robot_via_noise, p.robot_flex,
-                              p.robot_log_flex_prior, s.robot_progress_weight, s.traceable)
+                              p.robot_log_flex_prior, s.robot_progress_weight, s.traceable, frame)
     if not with_evasive or p.evasive.shape[0] == 0:
         return robot
     ev = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise,
-                             p.robot_flex, p.robot_log_flex_prior, s.traceable)
+                             p.robot_flex, p.robot_log_flex_prior, s.traceable, frame)
     return Bases(torch.cat((robot.mean, ev.mean), -3), torch.cat((robot.cov, ev.cov), -3),
                  torch.cat((robot.var, ev.var), -2), torch.cat((robot.log_w, ev.log_w), -1),
                  torch.cat((robot.intent_loglik, ev.intent_loglik), -1))
@@ -156,64 +158,19 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
 
 # --------------------------------------------------------------- overlap
 def _pointwise_sparse(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
-                      steps: int) -> torch.Tensor:
-    """Per-step ``log(1 - P_tau)`` ``(B, L, n, K, T')`` of the first ``steps``
-    refined steps (``T'``), sparse: gaps once per pair of *intentions* (the
-    flexibility scales share a mean), pairs beyond reach even with the largest
-    variances of both culled before any further work (their values are
-    exactly 0), the rest expanded over the flexibility scales."""
-    s_r = p.robot_flex.shape[0]
-    s_p = p.ped_flex.shape[0]
-    bsz = robot.mean.shape[0]
-    l_all = robot.mean.shape[1]
-    n = peds.mean.shape[1]
-    k_all = peds.mean.shape[2]
-    li = l_all // s_r
-    ii = k_all // s_p
+                      steps: int, window: int) -> Tuple[torch.Tensor, torch.Tensor]:
+    """``sum_tau log(1 - P_tau)`` ``(B, L, n, K)`` over the first ``steps``
+    refined steps and the per-step values of the first ``window`` of them
+    ``(B, L, n, K, H)``, sparse (``overlap.sparse_pointwise``: only the steps
+    within reach are evaluated, found coarse to fine; gaps once per pair of
+    intentions, the flexibility scales sharing a mean)."""
     r_mean, r_var = refine_steps(robot.mean, robot.var, s.overlap_substeps)
     p_mean, p_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
-    t = min(steps, r_mean.shape[-2])
-    rho = s.contact_distance
-    reach = _reach_for(s.pointwise_method)
-    rm = r_mean[..., :t, :].reshape(bsz, li, s_r, t, 2)[:, :, 0]  # shape: (B, Li, T', 2)
-    pmn = p_mean[..., :t, :].reshape(bsz, n, ii, s_p, t, 2)[:, :, :, 0]  # shape: (B, n, I, T', 2)
-    rv = r_var[..., :t].reshape(bsz, li, s_r, t)  # shape: (B, Li, Sr, T')
-    pv = p_var[..., :t].reshape(bsz, n, ii, s_p, t)  # shape: (B, n, I, S, T')
-    # culling on detached values (a bool mask has no gradient anyway)
-    d0 = rm.detach().unsqueeze(2).unsqueeze(2) - pmn.detach().unsqueeze(1)
-    gap0 = torch.sqrt((d0 * d0).sum(-1))  # shape: (B, Li, n, I, T')
-    sd_max = torch.sqrt((rv.detach().amax(2).unsqueeze(2).unsqueeze(2) + pv.detach().amax(3).unsqueeze(1))
-                        .clamp_min(eps(rv.dtype)))
-    near = ((gap0 - rho) / sd_max < reach).any(-1) & valid.unsqueeze(1).unsqueeze(-1)  # shape: (B, Li, n, I)
-    flat = near.reshape(-1)
-    idx = torch.nonzero(flat).squeeze(-1)  # shape: (P,)
-    i_i = idx % ii
-    rest = idx // ii
-    n_i = rest % n
-    rest = rest // n
-    l_i = rest % li
-    b_i = rest // li
-    r_sel = rm.reshape(bsz * li, t, 2).index_select(0, b_i * li + l_i)  # shape: (P, T', 2)
-    p_sel = pmn.reshape(bsz * n * ii, t, 2).index_select(0, (b_i * n + n_i) * ii + i_i)
-    g = safe_norm(r_sel - p_sel)  # shape: (P, T')
-    var = rv.reshape(bsz * li, s_r, t).index_select(0, b_i * li + l_i).unsqueeze(-2) \
-        + pv.reshape(bsz * n * ii, s_p, t).index_select(0, (b_i * n + n_i) * ii + i_i).unsqueeze(-3)
-    inv = 1.0 / torch.sqrt(var.clamp_min(eps(var.dtype)))  # shape: (P, Sr, S, T')
-    a = g.unsqueeze(-2).unsqueeze(-2) * inv
     table: Optional[torch.Tensor] = None
     if s.pointwise_method == "table":
         table = p.table
-    # only the steps within reach are evaluated (the others are exactly 0)
-    a_f = a.reshape(-1)
-    b_f = (inv * rho).reshape(-1)
-    step = torch.nonzero((a_f - b_f) < reach).squeeze(-1)
-    vals = torch.zeros_like(a_f).index_copy(0, step, _per_step(a_f.index_select(0, step), b_f.index_select(0, step),
-                                                               s.pointwise_method, table))
-    vals = vals.reshape(-1, s_r, s_p, t)
-    out = torch.zeros([bsz * li * n * ii, s_r, s_p, t], dtype=vals.dtype, device=vals.device)
-    out = out.index_copy(0, idx, vals)
-    out = out.reshape(bsz, li, n, ii, s_r, s_p, t).permute(0, 1, 4, 2, 3, 5, 6)
-    return out.reshape(bsz, l_all, n, k_all, t)
+    return sparse_pointwise(r_mean, r_var, p_mean, p_var, valid, p.robot_flex.shape[0], p.ped_flex.shape[0],
+                            s.contact_distance, s.pointwise_method, table, steps, window)
 
 
 def _pair_means(robot: Bases, peds: Bases) -> Tuple[torch.Tensor, torch.Tensor]:
@@ -229,8 +186,7 @@ def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: B
     by the pointwise method, which the others do not have per step)."""
     h = 0 if risk_steps <= 0 else (risk_steps - 1) * s.overlap_substeps + 1
     if s.overlap == "pointwise":
-        per = _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps)
-        return per.sum(-1), per[..., :h]
+        return _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, h)
     vmask = valid.unsqueeze(1).unsqueeze(-1).to(robot.mean.dtype)  # shape: (B, 1, n, 1)
     rm, pmn = _pair_means(robot, peds)
     if s.overlap == "paper-joint":
@@ -245,7 +201,7 @@ def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: B
     else:
         raise ValueError("unknown overlap mode '" + s.overlap + "'")
     if h > 0:
-        contact = _pointwise_sparse(p, s, robot, peds, valid, h)
+        contact = _pointwise_sparse(p, s, robot, peds, valid, h, h)[1]
     else:
         contact = torch.zeros(list(lam.shape) + [0], dtype=lam.dtype, device=lam.device)
     return lam * vmask, contact
@@ -297,13 +253,34 @@ def window_log_free(s: PlanSettings, terms: CoreTerms) -> torch.Tensor:
     (people independent given the robot basis), computed in log space so that
     it does not saturate where contact is near-certain. ``w``: the prior
     weights (``risk_weights="prior"``) or the weights conditioned on the robot
-    basis (``"conditional"``: ``w_ik Lambda_lik^beta / sum_k'``)."""
+    basis (``"conditional"``: ``w_ik Lambda_lik^beta / sum_k'``).
+
+    With the prior weights, sparse: a (robot basis, pedestrian) pair whose
+    window is all 0 (out of reach) has the pedestrian's ``logsumexp_k log w_ik``,
+    computed once per pedestrian; only the other pairs are evaluated."""
     lf = terms.log_free
+    bsz = lf.shape[0]
+    l_all = lf.shape[1]
+    n = lf.shape[2]
+    k_all = lf.shape[3]
+    h = lf.shape[4]
+    if h == 0:
+        return torch.zeros([bsz, l_all, 0], dtype=lf.dtype, device=lf.device)
     if s.risk_weights == "conditional":
         log_w = torch.log_softmax(terms.peds.log_w.unsqueeze(1) + terms.log_lambda, -1)  # shape: (B, L, n, K)
+        per_ped = torch.logsumexp(log_w.unsqueeze(-1) + lf, -2)  # shape: (B, L, n, H)
     else:
-        log_w = terms.peds.log_w.unsqueeze(1)  # shape: (B, 1, n, K)
-    per_ped = torch.logsumexp(log_w.unsqueeze(-1) + lf, -2)  # shape: (B, L, n, H)
+        log_w = terms.peds.log_w.unsqueeze(1).unsqueeze(-1)  # shape: (B, 1, n, K, 1)
+        # the all-zero rows, as the dense formula computes them (the same reduction layout)
+        zero = torch.zeros([h], dtype=lf.dtype, device=lf.device)
+        per_ped = torch.logsumexp(log_w + zero, -2).expand(bsz, l_all, n, h).reshape(bsz * l_all * n, h)
+        rows_lf = lf.reshape(bsz * l_all * n, k_all * h)
+        # rows with a nonzero entry (a NaN counts: it propagates as in the dense formula)
+        rows = torch.nonzero(torch.logical_not(rows_lf.amin(-1) >= 0.0)).squeeze(-1)  # shape: (R,)
+        w_rows = terms.peds.log_w.reshape(bsz * n, k_all).index_select(0, (rows // (l_all * n)) * n + rows % n)
+        lf_rows = rows_lf.index_select(0, rows).reshape(-1, k_all, h)  # shape: (R, K, H)
+        per_ped = per_ped.index_copy(0, rows, logsumexp_dim(w_rows.unsqueeze(-1) + lf_rows, -2))
+        per_ped = per_ped.reshape(bsz, l_all, n, h)
     per_ped = torch.where(terms.valid.unsqueeze(1).unsqueeze(-1), per_ped, torch.zeros_like(per_ped))
     return per_ped.sum(-2).clamp_max(0.0)
 

@@ -363,7 +363,16 @@ def load_windows(data: Optional[str], split: Optional[str], obs: int, pred: int,
     else:
         ds = focal_windows(data if bag is None else bag.load(), obs, pred, max_neighbours=max_neighbours,
                            stride=stride)
-    return [ds[i] for i in range(len(ds))]
+    out = WindowList(ds[i] for i in range(len(ds)))
+    out.summary = getattr(ds, "summary", None)
+    return out
+
+
+class WindowList(list):
+    """The windows, with the builder's ``summary`` (``data.WindowSummary``: candidates, kept, rejected)."""
+
+    summary: Any = None
+
 
 
 def keep_freed_memory(threshold: int = 1 << 28) -> bool:
@@ -455,6 +464,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"sigp evaluate: no complete windows in the data (a window needs an agent observed at "
               f"{args.obs + args.pred} consecutive steps)", file=sys.stderr)
         return 2
+    summary = getattr(windows, "summary", None)
+    if summary is not None:
+        print(f"sigp evaluate: {summary.describe()}", file=sys.stderr)
     overlap = train_overlap_note(args.checkpoint, windows)
     if overlap is not None:
         print(f"sigp evaluate: {overlap['warning']}", file=sys.stderr)
@@ -465,7 +477,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"checkpoint": args.checkpoint or "default", "obs": args.obs, "pred": args.pred,
                           "top": args.top, "max_neighbours": args.max_neighbours, "seconds": secs,
-                          "train_overlap": overlap, "results": res}, indent=2))
+                          "train_overlap": overlap, "windows": None if summary is None else summary.counts(),
+                          "results": res}, indent=2))
     else:
         print(markdown_table(res, args.top))
         print(f"\n{len(windows)} windows in {secs:.1f} s; ego = nearest neighbour observed over the whole "

@@ -109,7 +109,8 @@ def gp_condition_shared(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch
         t_pred_b = t_pred.expand(list(t_cond.shape[:-1]) + [t_pred.shape[-1]])
     elif t_cond.dim() < t_pred.dim():
         t_cond = t_cond.expand(list(t_pred.shape[:-1]) + [c])
-    k_all = time_kernel(torch.cat((t_cond, t_pred_b), -1), torch.cat((t_cond, t_pred_b), -1), hyper)
+    t_all = torch.cat((t_cond, t_pred_b), -1)  # shape: (..., C + T)
+    k_all = time_kernel(t_all, t_all, hyper)
     k_cc = k_all[..., :c, :c]  # shape: (..., C, C)
     k_pc = k_all[..., c:, :c]  # shape: (..., T, C)
     if mask is not None:

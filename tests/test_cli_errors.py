@@ -62,3 +62,16 @@ def test_counts_below_one_are_refused(capsys, argv):
         main(argv)
     assert ex.value.code == 2
     assert "must be >= 1" in capsys.readouterr().err
+
+
+def test_evaluate_prints_the_window_summary(capsys):
+    from sigp_torch.data import load_split
+
+    assert main(["evaluate", "--split", "zara1", "--stride", "50", "--no-progress", "--no-baselines"]) == 0
+    err = capsys.readouterr().err
+    s = load_split("zara1", "test", 8, 12, kind="focal", max_neighbours=8, stride=50).summary
+    assert s.candidates == s.num_windows + sum(s.rejected.values())
+    want = (f"windows: {s.num_windows} kept of {s.candidates} candidates (stride 50, 1 recordings); rejected: "
+            f"{s.rejected['track_too_short']} track too short, {s.rejected['gap_in_track']} gap in track, "
+            f"{s.rejected['track_ends_in_window']} track ends in window")
+    assert want in err, err

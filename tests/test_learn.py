@@ -374,7 +374,7 @@ def test_not_a_checkpoint(tmp_path):
         read_checkpoint(p)
 
 
-SHIPPED = ["default", "eth", "hotel", "univ", "zara1", "zara2"]
+SHIPPED = ["default", "eth_ucy_all", "eth", "hotel", "univ", "zara1", "zara2"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -384,7 +384,11 @@ def test_shipped_checkpoints_load(name):
         pytest.skip(f"{path} not trained yet")
     assert path.stat().st_size < 1_000_000
     data = torch.load(path, map_location="cpu", weights_only=True)
-    assert data["meta"]["split"] == ("all" if name == "default" else name)
+    assert data["meta"]["split"] == ("all" if name in ("default", "eth_ucy_all") else name)
+    if name == "default":  # every dataset whose terms allow it, listed; never SDD (CC BY-NC-SA)
+        assert data["meta"]["data_dirs"] == ["gc", "hermes", "citr", "pets2009"]
+        files = data["meta"]["train_files"] + data["meta"]["val_files"]
+        assert any(f.startswith("multisite/gc/") for f in files) and not any("sdd" in f for f in files)
     planner = load_planner(path)
     assert isinstance(planner.proposer, LearnedProposer)
     assert planner.proposer.num_intents == 20

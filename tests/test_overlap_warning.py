@@ -19,10 +19,23 @@ def _run(capsys, *args):
     return rc, json.loads(out.out), [line for line in out.err.splitlines() if "warning" in line]
 
 
-def test_default_checkpoint_warns_on_zara1(capsys):
-    # the shipped default records only its split ("all"): its files are inferred from it
-    assert "train_files" not in read_checkpoint(None)["meta"]
+ETH_UCY_ALL = str(Path(__file__).resolve().parents[1] / "checkpoints" / "eth_ucy_all.pt")
+
+
+def test_default_checkpoint_warns_on_zara1_from_its_listed_files(capsys):
+    # the shipped (multisite) default lists its files: ETH/UCY train parts among them
+    assert "eth_ucy/raw/train/crowds_zara01_train.txt" in read_checkpoint(None)["meta"]["train_files"]
     rc, res, warnings = _run(capsys, "--split", "zara1")
+    assert rc == 0 and len(warnings) == 1 and "crowds_zara01" in warnings[0]
+    ov = res["train_overlap"]
+    assert ov["source"] == "listed in its meta" and ov["recordings"] == ["crowds_zara01"]
+    assert ov["train_files"] == ["eth_ucy/raw/train/crowds_zara01_train.txt", "eth_ucy/raw/val/crowds_zara01_val.txt"]
+
+
+def test_older_checkpoint_warns_on_zara1_from_its_split(capsys):
+    # the previous default records only its split ("all"): its files are inferred from it
+    assert "train_files" not in read_checkpoint(ETH_UCY_ALL)["meta"]
+    rc, res, warnings = _run(capsys, "--split", "zara1", "--checkpoint", ETH_UCY_ALL)
     assert rc == 0 and len(warnings) == 1
     assert warnings[0].startswith("sigp evaluate: warning:") and "crowds_zara01" in warnings[0]
     ov = res["train_overlap"]
@@ -48,7 +61,7 @@ def test_recorded_train_files_are_used(tmp_path, capsys):
     (data / "walk_b.txt").write_text(rows)
     rc, res, warnings = _run(capsys, "--data", str(data), "--checkpoint", str(ck))
     assert rc == 0 and len(warnings) == 1 and "1 of the 2 evaluated recordings (walk_a;" in warnings[0]
-    assert res["train_overlap"]["source"] == "meta"
+    assert res["train_overlap"]["source"] == "listed in its meta"
     # the recorded files replace the split's: zara1 itself is then not flagged
     rc, res, warnings = _run(capsys, "--split", "zara1", "--checkpoint", str(ck))
     assert warnings == [] and res["train_overlap"] is None

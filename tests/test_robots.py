@@ -149,3 +149,17 @@ def test_export_of_each_profile_has_parity_with_for_robot(profile):
     res = parity(planner, module, scenes=1000, seed=11, max_n=8)
     assert res["ok"], res["mismatches"]
     assert "command" in res["max_rel_err"]
+
+
+def test_scripted_module_records_no_autograd_history_unless_asked():
+    module = export_torchscript(SIGPPlanner(SIGPConfig(dtype="float64")))
+    rh = torch.tensor([[0.0, -0.4], [0.0, 0.0]], dtype=torch.float64, requires_grad=True)
+    goal = torch.tensor([0.0, 5.0], dtype=torch.float64)
+    peds = torch.tensor([[[1.0, 2.0], [1.0, 1.6]]], dtype=torch.float64, requires_grad=True)
+    vel = module(rh, goal, peds, None)[0]
+    assert not vel.requires_grad and vel.grad_fn is None
+    vel_b = module.plan_batch(rh[None], goal[None], peds[None], None, None)[0]
+    assert not vel_b.requires_grad
+    module.differentiable = True
+    vel = module(rh, goal, peds, None)[0]
+    assert vel.requires_grad

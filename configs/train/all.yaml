@@ -1,5 +1,6 @@
-# The shipped default: trained on the _train parts of all eight recordings,
-# best epoch selected on all _val parts (val/loss); exported as checkpoints/default.pt.
+# ETH/UCY only (the shipped default until the multisite one replaced it, see multisite.yaml):
+# trained on the _train parts of all eight recordings, best epoch selected on all _val
+# parts (val/loss); exported as checkpoints/eth_ucy_all.pt.
 # Run: python -m training.cli fit --config configs/train/base.yaml --config configs/train/all.yaml
 trainer:
   default_root_dir: out/train/all
@@ -9,6 +10,6 @@ trainer:
       save_dir: out/train/all
       name: csv
 model:
-  export_path: checkpoints/default.pt
+  export_path: checkpoints/eth_ucy_all.pt
 data:
   split: all

@@ -17,8 +17,8 @@
 # validation windows each, evenly strided, so that Grand Central (141416 training
 # windows) does not crowd out the others (ETH/UCY 30553, hermes 20945, pets2009 5440,
 # citr 1299; the leave-one-out configs share the same totals among four sources).
-# Run (not run for the shipped checkpoints):
-#   python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml
+# The shipped default (checkpoints/default.pt) is this run: 695 s on the 2-core machine, best epoch 8.
+# Run: python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml
 # elsewhere: add --data.data_dirs_root /path/to/multisite
 trainer:
   default_root_dir: out/train/multisite
@@ -28,7 +28,7 @@ trainer:
       save_dir: out/train/multisite
       name: csv
 model:
-  export_path: checkpoints/multisite.pt
+  export_path: checkpoints/default.pt
 data:
   split: all
   data_dirs_root: /work/shared/data/multisite

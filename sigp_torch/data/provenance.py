@@ -70,12 +70,12 @@ def recording_of(name: PathLike) -> str:
 
 def checkpoint_data_files(meta: dict[str, Any]) -> tuple[list[str], str]:
     """The data files a checkpoint saw in training (train and val parts) and
-    where that list comes from: ``"meta"`` (recorded at export) or
+    where that list comes from: ``"listed in its meta"`` (recorded at export) or
     ``"inferred from split 'S'"`` (:mod:`this module <sigp_torch.data.provenance>`'s
     rule for older checkpoints); ``([], "unknown")`` when neither is there."""
     files = [str(f) for key in ("train_files", "val_files") for f in (meta.get(key) or [])]
     if meta.get("train_files"):
-        return files, "meta"
+        return files, "listed in its meta"
     split = meta.get("split")
     if split not in (None, "", "None"):
         try:

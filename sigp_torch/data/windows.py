@@ -228,6 +228,17 @@ class WindowSummary:
     def num_rejected(self) -> int:
         return int(sum(self.rejected.values()))
 
+    def describe(self) -> str:
+        """One line: windows kept of the candidates, and the rejected ones by reason."""
+        why = ", ".join(f"{n} {reason.replace('_', ' ')}" for reason, n in self.rejected.items())
+        return (f"windows: {self.num_windows} kept of {self.candidates} candidates (stride {self.stride}, "
+                f"{self.num_recordings} recordings); rejected: {why}")
+
+    def counts(self) -> dict:
+        """Kept, candidates and rejected-by-reason counts as plain data (JSON)."""
+        return {"kept": int(self.num_windows), "candidates": int(self.candidates),
+                "rejected": {k: int(v) for k, v in self.rejected.items()}, "stride": int(self.stride)}
+
     def check(self) -> None:
         """Raise ``AssertionError`` if the counts do not add up."""
         assert self.candidates == self.num_windows + self.num_rejected, self

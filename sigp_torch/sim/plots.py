@@ -33,7 +33,7 @@ def _save(fig, path, rect=None) -> Path:
         fig.tight_layout(rect=rect)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # a legend wider than a one-column figure stays whole
     _plt().close(fig)
     return path
 
@@ -196,9 +196,10 @@ def plot_trajectories(
                 ax.axis("off")
     handles = legend_handles(replay=any(getattr(r, "human_pos", None) is not None for r in shown),
                              collision=any(r.status == "collision" for r in shown))
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 3 if cols < 2 else 4), fontsize=6.5,
-               frameon=False)
-    return _save(fig, path, rect=(0, 0.55 / height, 1, 1))
+    ncol = min(len(handles), 2 if cols < 2 else 4)
+    fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=6.5, frameon=False)
+    rows = -(-len(handles) // ncol)
+    return _save(fig, path, rect=(0, (0.15 + 0.15 * rows) / height, 1, 1))
 
 
 _BARS = [
