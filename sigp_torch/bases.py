@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from .kernels import TimeKernel
-from .numerics import eps, safe_norm
+from .numerics import as_dtype, eps, safe_norm
 from .posterior import gp_condition_shared
 
 
@@ -90,9 +90,8 @@ def expand_flexibility_shared(mean: torch.Tensor, cov: torch.Tensor, intent_logl
     batch = list(mean.shape[:-3])
     mean_k = mean.unsqueeze(-3).expand(batch + [i, s, t, 2]).reshape(batch + [i * s, t, 2])
     cov_s = cov.unsqueeze(-3) * flex.view(s, 1, 1)  # shape: (..., G, S, T, T)
-    var_s = torch.diagonal(cov_s, dim1=-2, dim2=-1)  # shape: (..., G, S, T)
     cov_k = cov_s.unsqueeze(-4).expand(batch + [g, i // g, s, t, t]).reshape(batch + [i * s, t, t])
-    var_k = var_s.unsqueeze(-3).expand(batch + [g, i // g, s, t]).reshape(batch + [i * s, t])
+    var_k = torch.diagonal(cov_k, dim1=-2, dim2=-1)
     log_w = (intent_loglik.unsqueeze(-1) + log_flex_prior).reshape(batch + [i * s])
     log_w = log_w - torch.logsumexp(log_w, -1, keepdim=True)
     return Bases(mean_k, cov_k, var_k, log_w, intent_loglik)
@@ -111,8 +110,8 @@ def propose_pedestrian_goals(current: torch.Tensor, endpoint: torch.Tensor,
         ``(..., I, 2)`` goals: ``current + speed * R(angle) (endpoint - current)``.
     """
     d = (endpoint - current).unsqueeze(-2)  # shape: (..., 1, 2)
-    speed = intents[:, 0].to(current.dtype)
-    ang = intents[:, 1].to(current.dtype)
+    speed = as_dtype(intents[:, 0], current.dtype)
+    ang = as_dtype(intents[:, 1], current.dtype)
     cos = torch.cos(ang)
     sin = torch.sin(ang)
     dx = d[..., 0]
@@ -148,7 +147,7 @@ class HeuristicProposer(nn.Module):
         goals = propose_pedestrian_goals(current, endpoint, self.intents)
         log_prior = torch.zeros(goals.shape[:-1], dtype=goals.dtype, device=goals.device)
         if self.intents.shape[1] > 2:
-            log_prior = log_prior + self.intents[:, 2].to(goals.dtype)
+            log_prior = log_prior + as_dtype(self.intents[:, 2], goals.dtype)
         return goals, log_prior
 
 
@@ -163,7 +162,7 @@ def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor,
     ref = last_observed(history, mask)
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
-    noise = hyper[3].to(dtype).expand(mask.shape)
+    noise = as_dtype(hyper[3], dtype).expand(mask.shape)
     t_two = torch.stack((t_hist[-1], t_fut[-1]))
     free_mean, _, _ = gp_condition_shared(hyper, t_hist, (history - ref.unsqueeze(-2)).unsqueeze(-3), noise, mask,
                                           None, t_two, traceable, False)
@@ -205,10 +204,9 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     y_cond = torch.cat(((goals - ref.unsqueeze(-2)).unsqueeze(-2),
                         centred.unsqueeze(-3).expand(lead + [n_int, m, 2])), -2)  # shape: (..., n, I, C, 2)
     goal_var = torch.full(lead + [1], goal_noise * goal_noise, dtype=dtype, device=dev)
-    n_cond = torch.cat((goal_var, hyper[3].to(dtype).expand(mask.shape)), -1)  # shape: (..., n, C)
+    n_cond = torch.cat((goal_var, as_dtype(hyper[3], dtype).expand(mask.shape)), -1)  # shape: (..., n, C)
     c_mask = torch.cat((torch.ones(lead + [1], dtype=torch.bool, device=dev), mask), -1)
-    weighted = torch.ones(m + 1, dtype=torch.bool, device=dev)
-    weighted[0] = False  # log p(history | goal)
+    weighted = torch.arange(m + 1, device=dev) > 0  # the history: log p(history | goal)
     mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, c_mask, weighted, t_fut, traceable)
     mean = mean + ref.unsqueeze(-2).unsqueeze(-2)  # shape: (..., n, I, T, 2); cov (..., n, T, T)
     if log_intent_prior is not None:
@@ -262,13 +260,13 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
     t_now = t_hist[-1]
     n_p = speeds.shape[0]
     n_q = laterals.shape[0]
-    v = speeds.to(dtype) * max_speed  # shape: (P,)
+    v = as_dtype(speeds, dtype) * max_speed  # shape: (P,)
     span = horizon * dt
     reach = torch.minimum(dist.unsqueeze(-1), v * span)  # shape: (..., P)
     t_hit = t_now + (reach / v).clamp_min(dt)  # shape: (..., P)
     target = cur.unsqueeze(-2) + unit.unsqueeze(-2) * reach.unsqueeze(-1)  # shape: (..., P, 2)
     # via-point halfway (in time and along the line), offset sideways
-    lat = laterals.to(dtype)
+    lat = as_dtype(laterals, dtype)
     via = (cur.unsqueeze(-2) + 0.5 * unit.unsqueeze(-2) * reach.unsqueeze(-1)).unsqueeze(-2) \
         + perp.unsqueeze(-2).unsqueeze(-2) * lat.view(n_q, 1)  # shape: (..., P, Q, 2)
     t_via = t_now + 0.5 * (t_hit - t_now)  # shape: (..., P)
@@ -281,14 +279,13 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
                        -2)  # shape: (..., P, Q, C, 2), C = m + 3
     t_cond = torch.cat((t_hist.expand(batch + [n_p, m]), t_hit.unsqueeze(-1), t_fut[-1].expand(batch + [n_p, 1]),
                         t_via.unsqueeze(-1)), -1)  # shape: (..., P, C)
-    n_cond = torch.cat((hyper[3].to(dtype).expand([m]),
+    n_cond = torch.cat((as_dtype(hyper[3], dtype).expand([m]),
                         torch.full([2], goal_noise * goal_noise, dtype=dtype, device=dev),
                         torch.full([1], via_noise * via_noise, dtype=dtype, device=dev)), -1)  # shape: (C,)
-    weighted = torch.zeros(m + 3, dtype=torch.bool, device=dev)
-    weighted[-1] = True
+    weighted = torch.arange(m + 3, device=dev) == m + 2  # the via-point
     mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, None, weighted, t_fut, traceable)
     mean = mean + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)  # shape: (..., P, Q, T, 2); cov (..., P, T, T)
-    loglik = loglik + progress_weight * speeds.to(dtype).view(n_p, 1)
+    loglik = loglik + progress_weight * as_dtype(speeds, dtype).view(n_p, 1)
     i = n_p * n_q
     return expand_flexibility_shared(mean.reshape(batch + [i, horizon, 2]), cov, loglik.reshape(batch + [i]), flex,
                                      log_flex_prior)
@@ -321,7 +318,7 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
     cur, _, unit, perp = frame
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
-    mv = moves.to(dtype)
+    mv = as_dtype(moves, dtype)
     n_e = mv.shape[0]
     offset = unit.unsqueeze(-2) * mv[:, 0:1] + perp.unsqueeze(-2) * mv[:, 1:2]  # shape: (..., E, 2)
     batch = list(cur.shape[:-1])
@@ -331,7 +328,7 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
     y_cond = torch.cat((centred, offset.unsqueeze(-2), offset.unsqueeze(-2)), -2)  # shape: (..., E, C, 2)
     t_cond = torch.cat((t_hist.expand(bshape + [m]), t_hit.unsqueeze(-1),
                         torch.maximum(t_fut[-1].expand(bshape), t_hit + dt).unsqueeze(-1)), -1)
-    n_cond = torch.cat((hyper[3].to(dtype).expand([m]),
+    n_cond = torch.cat((as_dtype(hyper[3], dtype).expand([m]),
                         torch.full([2], goal_noise * goal_noise, dtype=dtype, device=dev)), -1)  # shape: (C,)
     mean, cov, _ = gp_condition_shared(hyper, t_cond, y_cond.unsqueeze(-3), n_cond, None, None, t_fut, traceable)
     mean = mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2)  # shape: (..., E, T, 2); cov (..., E, T, T)

@@ -1,13 +1,10 @@
 """The ``sigp`` command line: ``plan``, ``benchmark`` and, where installed,
 ``simulate``/``demo`` (navigation) and ``evaluate`` (prediction)."""
 import argparse
-import dataclasses
 import json
 import sys
 from pathlib import Path
 from typing import List, Optional
-
-import torch
 
 from .cli_types import positive_int
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig

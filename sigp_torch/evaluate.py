@@ -491,11 +491,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """``python -m sigp_torch.evaluate ...`` (same options as ``sigp evaluate``)."""
-    parser = argparse.ArgumentParser(prog="sigp")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_subcommands(sub)
-    args = parser.parse_args(["evaluate"] + list(sys.argv[1:] if argv is None else argv))
-    return int(args.func(args) or 0)
+    from .cli import main as sigp_main  # one parser, one error style
+
+    return sigp_main(["evaluate"] + list(sys.argv[1:] if argv is None else argv))
 
 
 if __name__ == "__main__":  # pragma: no cover

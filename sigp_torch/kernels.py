@@ -16,7 +16,7 @@ All hyperparameters are positive and stored raw behind a softplus.
 import torch
 from torch import nn
 
-from .numerics import inv_softplus
+from .numerics import as_dtype, inv_softplus
 
 
 def time_kernel(s: torch.Tensor, t: torch.Tensor, hyper: torch.Tensor) -> torch.Tensor:
@@ -31,7 +31,7 @@ def time_kernel(s: torch.Tensor, t: torch.Tensor, hyper: torch.Tensor) -> torch.
     lo = torch.minimum(ss, tt)
     hi = torch.maximum(ss, tt)
     ibm = lo * lo * (3.0 * hi - lo) / 6.0
-    h = hyper.to(s.dtype)
+    h = as_dtype(hyper, s.dtype)
     return h[0] + h[1] * ss * tt + h[2] * ibm
 
 

@@ -39,19 +39,19 @@ def cholesky_jitter(matrix: torch.Tensor, traceable: bool = False) -> torch.Tens
     times the matrix's mean diagonal (at least 1), raised tenfold up to three
     times, each matrix taking the first attempt that factorises it; if one
     never does, a ``ValueError``. ``traceable=True`` (for ``torch.export``,
-    which cannot branch on tensor values in Python) factorises every attempt
-    at once (one batched factorisation, ``_all_attempts``; inside TorchScript
-    the retries one by one, without Python branches) and gives the same
-    per-matrix result; a matrix that never factorises then gives NaN, which
-    the exported module's output check reports.
+    which cannot branch on tensor values in Python) runs the retries under
+    ``torch.cond`` (all of them, without Python branches, inside TorchScript)
+    and gives the same per-matrix result; a matrix that never factorises then
+    gives NaN, which the exported module's output check reports.
     """
     first = 0 if matrix.dtype == torch.float64 else 1  # float64: no jitter where the matrix is PD
-    if traceable and not torch.jit.is_scripting():
-        # torch.export: no torch.cond (a higher-order op costs ~0.2 ms per call in the exported program)
-        return _all_attempts(matrix, first)
     chol, info = torch.linalg.cholesky_ex(_jittered(matrix, first))
     ok = info == 0  # shape: (...)
     if traceable:
+        if not torch.jit.is_scripting():
+            # torch.export: the retries only when some matrix needs them (torch.cond, no Python branch;
+            # measured cheaper in the exported program than factorising every attempt at once)
+            return torch.cond(ok.all(), _first_factor, _retried_factor, (matrix, chol, ok))
         return _retried_factor(matrix, chol, ok)
     all_ok = bool(ok.all())
     for attempt in range(first + 1, 5):
@@ -79,19 +79,8 @@ def _retry(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor, attempt: 
     return torch.where(take[..., None, None], c2, chol), ok | take
 
 
-def _all_attempts(matrix: torch.Tensor, first: int) -> torch.Tensor:
-    """Attempts ``first .. 4`` of ``matrix (..., C, C)`` in one batched factorisation,
-    each matrix taking its first success (the jittered matrices of ``_jittered``); NaN where none succeeds."""
-    scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
-    eye = torch.eye(matrix.shape[-1], dtype=matrix.dtype, device=matrix.device)
-    tries = [matrix + (_attempt_jitter(jitter(matrix.dtype), a) * scale)[..., None, None] * eye
-             for a in range(first, 5)]
-    chol, info = torch.linalg.cholesky_ex(torch.stack(tries))  # shape: (A, ..., C, C), (A, ...)
-    ok = info == 0
-    pick = torch.argmax(ok.to(torch.int32), 0)  # the first success (0 where none)
-    pick = pick.unsqueeze(0).unsqueeze(-1).unsqueeze(-1).expand([1] + list(chol.shape[1:]))
-    chosen = torch.gather(chol, 0, pick).squeeze(0)
-    return torch.where(ok.any(0)[..., None, None], chosen, torch.full_like(chosen, float("nan")))
+def _first_factor(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor) -> torch.Tensor:
+    return chol.clone()
 
 
 def _retried_factor(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor) -> torch.Tensor:
@@ -116,6 +105,13 @@ def logsumexp_dim(x: torch.Tensor, dim: int) -> torch.Tensor:
     m = x.amax(dim, keepdim=True)
     m = torch.where(m.abs() == float("inf"), torch.zeros_like(m), m)
     return torch.log(torch.exp(x - m).sum(dim)) + m.squeeze(dim)
+
+
+def as_dtype(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """``x`` in ``dtype``, itself when it already is (no conversion node in an exported graph)."""
+    if x.dtype == dtype:
+        return x
+    return x.to(dtype)
 
 
 def safe_norm(x: torch.Tensor, dim: int = -1) -> torch.Tensor:

@@ -26,7 +26,7 @@ All results are finite: a near-certain collision contributes
 ``LOG_PROB_FLOOR`` per step instead of ``-inf``.
 """
 import math
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 import torch
 
@@ -460,7 +460,15 @@ def sparse_pointwise(r_mean: torch.Tensor, r_var: torch.Tensor, p_mean: torch.Te
         + pv.reshape(bsz * n * t * ii, s_p).index_select(0, p_row.index_select(0, j2) * ii + i2).unsqueeze(-2)
     inv = 1.0 / torch.sqrt(var.clamp_min(eps(var.dtype)))  # shape: (Q2, Sr, S)
     a = g.reshape(-1).index_select(0, j2 * ii + i2).unsqueeze(-1).unsqueeze(-1) * inv
-    vals = _per_step(a, inv * rho, method, table).reshape(-1)  # shape: (Q2 Sr S,)
+    if method == "exact":
+        # the quadrature is costly: only the steps within reach (the table is cheaper than this selection)
+        a_f = a.reshape(-1)
+        b_f = (inv * rho).reshape(-1)
+        step = torch.nonzero((a_f - b_f) < reach).squeeze(-1)
+        vals = torch.zeros_like(a_f).index_copy(0, step, _per_step(a_f.index_select(0, step),
+                                                                   b_f.index_select(0, step), method, table))
+    else:
+        vals = _per_step(a, inv * rho, method, table).reshape(-1)  # shape: (Q2 Sr S,), 0 beyond reach
     # accumulated into (B, L, n, K) (l = l_i s_r + s_r', k = k_i s_p + s_p'), in step order
     off = (torch.arange(s_r, device=dev) * (n * k_all)).unsqueeze(-1) + torch.arange(s_p, device=dev)
     base = out1.index_select(0, j2) + i2 * s_p  # shape: (Q2,) flat (b, l_i s_r, i, k_i s_p)

@@ -34,7 +34,8 @@ from .config import SIGPConfig
 from .numerics import safe_norm
 
 __all__ = ["RobotProfile", "KINEMATICS", "load_robot_profile", "robot_profile_names", "config_for_robot",
-           "limit_acceleration", "unicycle_command", "heading_of", "robot_command", "profile_command"]
+           "limit_acceleration", "unicycle_command", "heading_of", "robot_command", "profile_command",
+           "simulator_overrides"]
 
 KINEMATICS = ("holonomic", "unicycle")
 
@@ -215,3 +216,18 @@ def profile_command(velocity: torch.Tensor, robot_history: torch.Tensor, heading
     """``robot_command`` with ``profile``'s limits."""
     return robot_command(velocity, robot_history, heading, profile.kinematics, float(profile.max_speed),
                          float(profile.max_acceleration or 0.0), float(profile.max_angular_speed or 0.0), period)
+
+
+def simulator_overrides(profile: Union[None, str, Path, RobotProfile, Dict[str, Any]]
+                        ) -> Tuple[Dict[str, Any], Dict[str, Any]]:
+    """What a profile sets in the simulator: scenario overrides (dotted ``robot.*`` keys: radius,
+    speed, kinematics, acceleration, angular speed) and ``SIGPConfig`` overrides (the safety
+    margin); ``sigp simulate --robot`` and the gymnasium environments' ``robot=`` use them."""
+    p = load_robot_profile(profile)
+    scenario: Dict[str, Any] = {"robot.radius": float(p.radius), "robot.max_speed": float(p.max_speed),
+                                "robot.kinematics": p.kinematics}
+    if p.max_acceleration is not None:
+        scenario["robot.max_acceleration"] = float(p.max_acceleration)
+    if p.max_angular_speed is not None:
+        scenario["robot.max_angular_speed"] = float(p.max_angular_speed)
+    return scenario, {"safety_margin": float(p.safety_margin)}

@@ -157,3 +157,87 @@ def test_log_overlap_gradcheck_at_coincident_means(mode, method):
         a = ma.detach().to(dtype).requires_grad_(True)
         log_overlap(a, cov.to(dtype), mb.detach().to(dtype), cov.to(dtype), 0.5, mode, method).backward()
         assert bool(torch.isfinite(a.grad).all())
+
+
+def _cluster(gen, shape, dtype):
+    """Means ``shape + (T, 2)`` in a 3 m square (many pairs within reach), smooth in time."""
+    start = torch.rand(shape + (1, 2), generator=gen, dtype=torch.float64) * 3.0
+    vel = (torch.rand(shape + (1, 2), generator=gen, dtype=torch.float64) - 0.5) * 0.8
+    return (start + vel * torch.arange(12, dtype=torch.float64).view(12, 1)).to(dtype)
+
+
+@pytest.mark.parametrize("method", ["exact", "table"])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_sparse_pointwise_sums_and_window_equal_the_dense_formula(method, dtype):
+    """``overlap.sparse_pointwise`` (culled coarse to fine) against every pair and step
+    evaluated densely: the sums over ``steps`` and the per-step window, several
+    flexibility scales on both sides, unobserved pedestrians 0; gradients too."""
+    from sigp_torch.overlap import log_noncollision, sparse_pointwise
+
+    gen = torch.Generator().manual_seed(11)
+    s_r, s_p, li, ii, b, n, rho = 2, 3, 5, 4, 2, 6, 0.85
+    r_int = _cluster(gen, (b, li), dtype).requires_grad_(True)  # one mean per intention
+    p_int = _cluster(gen, (b, n, ii), dtype).requires_grad_(True)
+    r_mean = r_int.repeat_interleave(s_r, 1)  # shape: (B, L, T, 2), the scales share a mean
+    p_mean = p_int.repeat_interleave(s_p, 2)  # shape: (B, n, K, T, 2)
+    r_var = (torch.rand(b, li * s_r, 12, generator=gen, dtype=torch.float64) * 0.05 + 1e-4).to(dtype)
+    p_var = (torch.rand(b, n, ii * s_p, 12, generator=gen, dtype=torch.float64) * 0.1 + 1e-4).to(dtype)
+    r_var.requires_grad_(True)
+    valid = torch.rand(b, n, generator=gen) < 0.8
+    table = noncollision_table(dtype, torch.device("cpu")) if method == "table" else None
+    lam, win = sparse_pointwise(r_mean, r_var, p_mean, p_var, valid, s_r, s_p, rho, method, table, 10, 4)
+    gap = torch.sqrt(((r_mean[:, :, None, None] - p_mean[:, None]) ** 2).sum(-1))  # (B, L, n, K, T)
+    per = log_noncollision(gap, r_var[:, :, None, None] + p_var[:, None], rho, method, table)
+    per = per * valid[:, None, :, None, None].to(dtype)
+    tol = {"rtol": 1e-10, "atol": 1e-12} if dtype == torch.float64 else {"rtol": 1e-5, "atol": 1e-5}
+    assert torch.allclose(lam, per[..., :10].sum(-1), **tol)
+    assert win.shape == per[..., :4].shape and torch.allclose(win, per[..., :4], **tol)
+    assert float((per[..., :4] < -1e-3).sum()) > 20  # pairs within reach were present
+    if dtype == torch.float64:
+        g_sparse = torch.autograd.grad((lam.sum() + win.sum()), (r_int, r_var, p_int), retain_graph=True)
+        g_dense = torch.autograd.grad((per[..., :10].sum() + per[..., :4].sum()), (r_int, r_var, p_int))
+        for a, d in zip(g_sparse, g_dense):
+            assert bool(torch.isfinite(a).all()) and torch.allclose(a, d, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("weights", ["prior", "conditional"])
+def test_window_log_free_equals_the_dense_formula(weights):
+    """``core.window_log_free`` (sparse for the prior weights: out-of-reach pairs
+    take the pedestrian's ``logsumexp_k log w``) against the formula over every pair."""
+    from sigp_torch import core
+
+    cfg = SIGPConfig(dtype="float64", risk_weights=weights)
+    planner = SIGPPlanner(cfg)
+    hits = 0
+    for rh, rg, ph, pm in scenes(cfg, 8, seed=21, max_n=12):
+        rh, rg, ph, pm, _ = check_scene(rh, rg, ph, pm, cfg.torch_dtype)[:5]
+        with torch.no_grad():
+            t = planner.terms(rh, rg, ph, pm)
+            got = core.window_log_free(planner.settings(), t)
+        log_w = t.peds.log_w.unsqueeze(1)
+        if weights == "conditional":
+            log_w = torch.log_softmax(log_w + t.log_lambda, -1)
+        per = torch.logsumexp(log_w.unsqueeze(-1) + t.log_free, -2)
+        per = torch.where(t.valid[:, None, :, None], per, torch.zeros_like(per))
+        assert torch.allclose(got, per.sum(-2).clamp_max(0.0), rtol=1e-12, atol=1e-14)
+        hits += int((got < -1e-6).sum())
+    assert hits > 0
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_traceable_cholesky_takes_each_matrix_first_success(dtype):
+    """``cholesky_jitter(traceable=True)`` (the retries under ``torch.cond``, for
+    torch.export) equals the eager schedule matrix by matrix; NaN where none succeeds."""
+    from sigp_torch.numerics import cholesky_jitter
+
+    gen = torch.Generator().manual_seed(5)
+    x = torch.randn(30, 6, 4, generator=gen, dtype=dtype)
+    m = x @ x.transpose(-1, -2) * 50.0  # rank 4 of 6: needs jitter
+    m[:8] = m[:8] + 3.0 * torch.eye(6, dtype=dtype)  # positive definite
+    m[8] = -torch.eye(6, dtype=dtype)  # never
+    got = cholesky_jitter(m, traceable=True)
+    ok = ~torch.isnan(got).flatten(1).any(-1)
+    assert not bool(ok[8]) and int(ok.sum()) >= 20
+    assert torch.equal(got[ok], cholesky_jitter(m[ok]))
+    with pytest.raises(ValueError):
+        cholesky_jitter(m)

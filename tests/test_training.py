@@ -53,7 +53,7 @@ def test_configs_parse(name):
     split = {"tiny": "zara1", "all": "all"}.get(name, name)
     assert cli.datamodule.hparams.split == split
     if name != "tiny":
-        assert cli.model.hparams.export_path == f"checkpoints/{'default' if name == 'all' else name}.pt"
+        assert cli.model.hparams.export_path == f"checkpoints/{'eth_ucy_all' if name == 'all' else name}.pt"
 
 
 def test_training_smoke_run_lowers_the_loss(tmp_path):

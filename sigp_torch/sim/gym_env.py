@@ -134,12 +134,9 @@ class CrowdNavEnv(gym.Env):
         robot: Optional[str] = None,
     ) -> None:
         if robot is not None:  # a robot profile's body and dynamics (configs/robots; overrides still win)
-            from .cli import _robot_items
+            from ..robots import simulator_overrides
 
-            items, _ = _robot_items(robot)
-            prof = {k: v for k, v in (i.split("=", 1) for i in items)}
-            prof = {k: (v if k == "robot.kinematics" else float(v)) for k, v in prof.items()}
-            overrides = {**prof, **(overrides or {})}
+            overrides = {**simulator_overrides(robot)[0], **(overrides or {})}
         if isinstance(scenario, Scenario):
             if overrides:
                 raise ValueError("overrides: only with a scenario name or path, not a Scenario object")
