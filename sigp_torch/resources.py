@@ -8,10 +8,11 @@ install and a source checkout, relative to this file: no machine's absolute
 path is ever used. Environment variables override single lookups where
 documented (``$SIGP_DEFAULT_CHECKPOINT``, ``$SIGP_SCENARIO_DIR``).
 """
+import os
 from pathlib import Path
 from typing import List, Optional
 
-__all__ = ["bundled", "bundled_file", "KINDS"]
+__all__ = ["bundled", "bundled_file", "multisite_dir", "KINDS"]
 
 #: The shipped folders (relative to the repository root or the installed package).
 KINDS = ("checkpoints", "configs")
@@ -46,3 +47,14 @@ def bundled_file(kind: str, relative: str) -> Path:
     if not p.is_file():
         raise FileNotFoundError(f"the shipped file {kind}/{relative} is missing from this installation ({p})")
     return p
+
+
+def multisite_dir() -> Optional[Path]:
+    """The multisite datasets' folder (``frame ped x y`` files, one sub-folder per dataset):
+    ``$SIGP_MULTISITE_DIR`` if set, else ``shared/data/multisite`` beside the repository
+    (``<repo>/../shared/data/multisite``) when it exists; ``None`` otherwise (not shipped)."""
+    env = os.environ.get("SIGP_MULTISITE_DIR")
+    if env:
+        return Path(env)
+    d = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "multisite"
+    return d if d.is_dir() else None

@@ -14,7 +14,7 @@ from sigp_torch.data import focal_windows, load_recording, load_recordings
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs" / "train"
-SHARED = Path("/work/shared/data/multisite")
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "multisite"  # beside the repository
 DATASETS = ("gc", "hermes", "citr", "pets2009")  # the ones a committed checkpoint may use (not sdd)
 
 
@@ -184,7 +184,8 @@ def test_lodo_configs_cover_every_dataset():
 @pytest.mark.parametrize("held_out", [None, *LODO])
 def test_multisite_and_lodo_configs_parse(held_out):
     files = ["base.yaml", "multisite.yaml"] + ([f"lodo/{held_out}.yaml"] if held_out else [])
-    h = _cli(files).datamodule.hparams
+    dm = _cli(files).datamodule
+    h = dm.hparams
     dirs = list(h.data_dirs)
     assert "sdd" not in dirs and not h.allow_noncommercial
     if held_out is None:
@@ -194,7 +195,8 @@ def test_multisite_and_lodo_configs_parse(held_out):
     else:
         assert h.split == "all" and sorted(dirs) == sorted(d for d in DATASETS if d != held_out)
     if SHARED.is_dir():
-        assert all((Path(h.data_dirs_root) / d).is_dir() for d in dirs)
+        assert h.data_dirs_root is None and dm._root() == SHARED  # found beside the repository
+        assert all((dm._root() / d).is_dir() for d in dirs)
     assert not (CONFIGS / "multisite.yaml").read_text().count("data_dirs: [sdd")
 
 
@@ -220,3 +222,13 @@ def test_multisite_tiny_trains_and_records_its_files(tmp_path, capsys):
                     "--stride", "3"]) == 0
     err = capsys.readouterr().err
     assert err.count("warning") == 1 and citr.stem in err
+
+
+def test_multisite_root_comes_from_the_environment(tmp_path, monkeypatch):
+    from sigp_torch.resources import multisite_dir
+
+    root = _tree(tmp_path / "multisite")
+    monkeypatch.setenv("SIGP_MULTISITE_DIR", str(root))
+    assert multisite_dir() == root
+    dm = _dm(split=None, data_dirs=["citr"], val_by_file=["citr"])
+    assert dm._root() == root and dm._dirs() == [root / "citr"]

@@ -11,6 +11,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from sigp_torch.data import Recording, collate_windows, focal_windows, get_split, load_recordings
 from sigp_torch.data.provenance import data_name
+from sigp_torch.resources import multisite_dir
 
 #: Folder names whose data may not go into a committed (shareable) checkpoint:
 #: the Stanford Drone Dataset is CC BY-NC-SA 3.0 (see the multisite README).
@@ -108,6 +109,8 @@ class ETHUCYDataModule(pl.LightningDataModule):
             frame ids apart), each one source; relative to ``data_dirs_root``.
         data_dirs_root: base folder of ``data_dirs`` (e.g. ``.../multisite``);
             names in the checkpoint's ``meta["train_files"]`` start with its name.
+            Default: ``sigp_torch.resources.multisite_dir()`` (``$SIGP_MULTISITE_DIR``,
+            else ``shared/data/multisite`` beside the repository).
         val_fraction: share of each ``data_dirs`` recording's frames used for validation.
         val_by_file: ``data_dirs`` folders (by name) whose validation part is
             every ``round(1 / val_fraction)``-th file instead (for sets of short
@@ -135,10 +138,15 @@ class ETHUCYDataModule(pl.LightningDataModule):
         self._files: Dict[str, List[str]] = {}
         self._recordings: Dict[str, List[Recording]] = {}
 
+    def _root(self) -> Optional[Path]:
+        """The base folder of ``data_dirs`` (``data_dirs_root``, else ``resources.multisite_dir()``)."""
+        if self.hparams.data_dirs_root:
+            return Path(self.hparams.data_dirs_root)
+        return multisite_dir() if self.hparams.data_dirs else None
+
     def _dirs(self) -> List[Path]:
-        h = self.hparams
-        root = Path(h.data_dirs_root) if h.data_dirs_root else None
-        return [root / d if root is not None else Path(d) for d in (h.data_dirs or [])]
+        root = self._root()
+        return [root / d if root is not None else Path(d) for d in (self.hparams.data_dirs or [])]
 
     def _read(self, d: Path) -> List[Recording]:
         """The recordings of folder ``d`` (read once), refusing ``NONCOMMERCIAL`` folders."""
@@ -176,7 +184,7 @@ class ETHUCYDataModule(pl.LightningDataModule):
         h = self.hparams
         sources = self.sources(part)
         per = None if limit is None else int(math.ceil(limit / max(1, len(sources))))
-        root = h.data_dirs_root
+        root = self._root()
         files: List[str] = []
         windows: List[Any] = []
         for _, items in sources:

@@ -1,5 +1,5 @@
 # ETH/UCY plus the multisite datasets (OpenTraj conversions in
-# /work/shared/data/multisite, see its README) whose terms allow a committed checkpoint:
+# ../shared/data/multisite, see its README) whose terms allow a committed checkpoint:
 #   gc        Grand Central (first 30 min)  no licence stated
 #   hermes    Juelich corridor experiments  no licence stated
 #   citr      CITR vehicle-crowd clips      no licence stated (cite the paper)
@@ -19,7 +19,7 @@
 # citr 1299; the leave-one-out configs share the same totals among four sources).
 # The shipped default (checkpoints/default.pt) is this run: 695 s on the 2-core machine, best epoch 8.
 # Run: python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml
-# elsewhere: add --data.data_dirs_root /path/to/multisite
+# elsewhere: set $SIGP_MULTISITE_DIR or add --data.data_dirs_root /path/to/multisite
 trainer:
   default_root_dir: out/train/multisite
   logger:
@@ -31,7 +31,7 @@ model:
   export_path: checkpoints/default.pt
 data:
   split: all
-  data_dirs_root: /work/shared/data/multisite
+  # data_dirs_root: default $SIGP_MULTISITE_DIR, else shared/data/multisite beside the repository
   data_dirs: [gc, hermes, citr, pets2009]
   val_fraction: 0.2
   val_by_file: [citr]

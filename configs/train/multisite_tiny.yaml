@@ -1,6 +1,6 @@
 # multisite.yaml in miniature; fits in seconds (tests): a few windows of each source
 # (the zara1 fold of ETH/UCY, and the CITR and PETS 2009 folders of the multisite data),
-# a small proposer. Elsewhere: --data.data_dirs_root /path/to/multisite.
+# a small proposer. Elsewhere: $SIGP_MULTISITE_DIR or --data.data_dirs_root /path/to/multisite.
 seed_everything: 0
 trainer:
   accelerator: cpu
@@ -55,7 +55,7 @@ data:
   max_neighbours: 4
   batch_size: 8
   val_batch_size: 16
-  data_dirs_root: /work/shared/data/multisite
+  # data_dirs_root: default $SIGP_MULTISITE_DIR, else shared/data/multisite beside the repository
   data_dirs: [citr, pets2009]
   val_fraction: 0.2
   val_by_file: [citr]

@@ -1,6 +1,6 @@
 # Leave one dataset out: citr. Trains like multisite.yaml on every other source
 # and never sees the multisite dataset citr, then test with
-#   sigp evaluate --checkpoint checkpoints/lodo/citr.pt --data /work/shared/data/multisite/citr
+#   sigp evaluate --checkpoint checkpoints/lodo/citr.pt --data ../shared/data/multisite/citr
 # Run (on top of the shared recipe and multisite.yaml; lists replace, not merge):
 #   python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml \
 #     --config configs/train/lodo/citr.yaml

@@ -1,6 +1,6 @@
 # Leave one dataset out: gc. Trains like multisite.yaml on every other source
 # and never sees the multisite dataset gc, then test with
-#   sigp evaluate --checkpoint checkpoints/lodo/gc.pt --data /work/shared/data/multisite/gc --stride 5
+#   sigp evaluate --checkpoint checkpoints/lodo/gc.pt --data ../shared/data/multisite/gc --stride 5
 # (Grand Central has 186702 windows at stride 1)
 # Run (on top of the shared recipe and multisite.yaml; lists replace, not merge):
 #   python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml \

@@ -1,6 +1,6 @@
 # Leave one dataset out: hermes. Trains like multisite.yaml on every other source
 # and never sees the multisite dataset hermes, then test with
-#   sigp evaluate --checkpoint checkpoints/lodo/hermes.pt --data /work/shared/data/multisite/hermes
+#   sigp evaluate --checkpoint checkpoints/lodo/hermes.pt --data ../shared/data/multisite/hermes
 # Run (on top of the shared recipe and multisite.yaml; lists replace, not merge):
 #   python -m training.cli fit --config configs/train/base.yaml --config configs/train/multisite.yaml \
 #     --config configs/train/lodo/hermes.yaml
