@@ -107,32 +107,32 @@ def save_planner(planner: SIGPPlanner, path: PathLike, meta: Optional[Dict[str, 
     return path
 
 
-def _is_program(path: Path) -> bool:
-    """``path`` is a TorchScript archive or a torch.export program (zip files with code)."""
+def _archive_kind(path: Path) -> Optional[str]:
+    """``"torchscript"`` or ``"export"`` for an exported planner (zip files with code),
+    ``"zip"`` for another zip file, ``None`` for anything else."""
     if not zipfile.is_zipfile(path):
-        return False
+        return None
     try:
         with zipfile.ZipFile(path) as z:
             names = z.namelist()
     except (zipfile.BadZipFile, OSError):
-        return False
-    return any("/code/" in n or n.endswith("constants.pkl") or n.endswith("/models/model.json") for n in names)
+        return "zip"
+    if any("/code/" in n or n.endswith("constants.pkl") for n in names):
+        return "torchscript"
+    if any(n.endswith("/models/model.json") or n.endswith("/archive_format") for n in names):
+        return "export"
+    return "zip"
 
 
-def _describe(path: Path) -> str:
-    """Why ``path`` could not be read as a checkpoint (never torch's advice to unpickle code)."""
-    if zipfile.is_zipfile(path):
-        try:
-            with zipfile.ZipFile(path) as z:
-                names = z.namelist()
-        except (zipfile.BadZipFile, OSError):
-            names = []
-        if any("/code/" in n or n.endswith("constants.pkl") for n in names):
-            return ("is an exported TorchScript planner (sigp export), not a checkpoint: "
-                    "load it with sigp_torch.export.load(path) or torch.jit.load(path)")
-        if any(n.endswith("/models/model.json") or "/archive_format" in n for n in names):
-            return ("is a torch.export program (sigp export --format export), not a checkpoint: "
-                    "load it with sigp_torch.export.load(path)")
+def _describe(kind: Optional[str]) -> str:
+    """Why a file of ``_archive_kind`` ``kind`` is not a checkpoint (never torch's advice to unpickle code)."""
+    if kind == "torchscript":
+        return ("is an exported TorchScript planner (sigp export), not a checkpoint: "
+                "load it with sigp_torch.export.load(path) or torch.jit.load(path)")
+    if kind == "export":
+        return ("is a torch.export program (sigp export --format export), not a checkpoint: "
+                "load it with sigp_torch.export.load(path)")
+    if kind == "zip":
         return "is a torch file holding objects other than tensors and plain data (a checkpoint never pickles code)"
     return "is not a torch checkpoint file (truncated, or another format)"
 
@@ -144,12 +144,13 @@ def read_checkpoint(path: Optional[PathLike] = None) -> Dict[str, Any]:
     p = default_checkpoint_path() if path is None or str(path) == "default" else Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"checkpoint {p}: no such file")
-    if _is_program(p):  # torch.load would hand a TorchScript archive to torch.jit.load
-        raise ValueError(f"checkpoint {p}: {_describe(p)}")
+    kind = _archive_kind(p)
+    if kind in ("torchscript", "export"):  # torch.load would hand a TorchScript archive to torch.jit.load
+        raise ValueError(f"checkpoint {p}: {_describe(kind)}")
     try:
         data = torch.load(p, map_location="cpu", weights_only=True)
     except Exception:  # noqa: BLE001 - torch raises many types here; all mean "not a checkpoint"
-        raise ValueError(f"checkpoint {p}: {_describe(p)}") from None
+        raise ValueError(f"checkpoint {p}: {_describe(kind)}") from None
     validate_checkpoint(data, str(p))
     return data
 

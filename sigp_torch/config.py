@@ -109,10 +109,8 @@ class SIGPConfig:
     dtype: str = "float32"
 
     def __post_init__(self) -> None:
-        defaults = _DEFAULTS
-        if defaults is not None:  # every field's type, named (``dt="0.4"``, ``horizon=12.5``); lists -> tuples
-            for f in fields(self):
-                object.__setattr__(self, f.name, _typed(f.name, getattr(self, f.name), getattr(defaults, f.name)))
+        for f in fields(self):  # every field's type, named (``dt="0.4"``, ``horizon=12.5``); lists -> tuples
+            object.__setattr__(self, f.name, _typed(f.name, getattr(self, f.name), f.default))
 
         def bad(name: str, why: str) -> None:
             raise ValueError(f"SIGPConfig.{name}: {why}, got {getattr(self, name)!r}")
@@ -199,10 +197,6 @@ class SIGPConfig:
         if unknown:
             raise ValueError(f"SIGPConfig: unknown keys {unknown}; valid keys: {sorted(known)}")
         return cls(**d)
-
-
-_DEFAULTS = None
-_DEFAULTS = SIGPConfig()
 
 
 def _typed(name: str, value: Any, default: Any) -> Any:

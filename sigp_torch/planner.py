@@ -228,16 +228,13 @@ class SIGPPlanner(nn.Module):
             ``soft_plan`` for the differentiable plan.
         """
         out = self.plan_batch(robot_history, robot_goal, peds_history, peds_mask, _batched=False,
-                              history_dt=history_dt).squeeze0()
-        if getattr(self, "profile", None) is not None:
-            rh = check_scene(robot_history, robot_goal, peds_history, peds_mask, self.config.torch_dtype,
-                             local=True, history=self.config.history)[0][0]
-            out.command = self.command(out.velocity, rh, robot_heading)
-        return out
+                              history_dt=history_dt, robot_heading=robot_heading)
+        return out.squeeze0()
 
     @torch.no_grad()
     def plan_batch(self, robot_history, robot_goal, peds_history, peds_mask=None, agent_mask=None,
-                   _batched: bool = True, history_dt: Optional[float] = None) -> PlanOutput:
+                   _batched: bool = True, history_dt: Optional[float] = None,
+                   robot_heading=None) -> PlanOutput:
         """Plan one step in each of ``B`` scenes padded to ``n`` pedestrians.
 
         Args:
@@ -247,10 +244,12 @@ class SIGPPlanner(nn.Module):
             history_dt: the histories' spacing (s) if known; a warning when it
                 differs from ``config.dt`` by more than 10% (the planner reads
                 the steps as ``config.dt`` apart: resample, e.g. ``TrackBuffer``).
+            robot_heading: ``(B,)`` rad, a unicycle robot's headings (see ``plan``).
 
         Returns:
             ``PlanOutput`` with a leading ``B`` dim; method is the
-            comma-joined per-scene methods when they differ.
+            comma-joined per-scene methods when they differ; ``command`` for
+            planners with a robot profile (``for_robot``).
         """
         start = time.perf_counter()
         _check_spacing(history_dt, self.config.dt)
@@ -258,6 +257,10 @@ class SIGPPlanner(nn.Module):
                                                 self.config.torch_dtype, batched=_batched, agent_mask=agent_mask,
                                                 local=True, history=self.config.history)
         out = self._plan_checked(rh, rg, ph, pm)
+        if getattr(self, "profile", None) is not None:  # from the checked, local-frame history
+            heading = None if robot_heading is None else \
+                torch.as_tensor(robot_heading, dtype=rh.dtype).reshape(rh.shape[0])
+            out.command = self.command(out.velocity, rh, heading)
         out.robot_mean = _to_world(out.robot_mean, origin)
         out.origin = origin
         out.seconds = time.perf_counter() - start

@@ -163,3 +163,16 @@ def test_scripted_module_records_no_autograd_history_unless_asked():
     module.differentiable = True
     vel = module(rh, goal, peds, None)[0]
     assert vel.requires_grad
+
+
+def test_plan_batch_commands_equal_single_plans():
+    planner = SIGPPlanner.for_robot("differential_drive", dtype="float64")
+    rh = torch.tensor([[[0.0, -0.4], [0.0, 0.0]], [[1.0, 1.0], [1.3, 1.2]]], dtype=torch.float64)
+    goal = torch.tensor([[5.0, 0.0], [-3.0, 4.0]], dtype=torch.float64)
+    peds = torch.zeros(2, 0, 8, 2, dtype=torch.float64)
+    heading = torch.tensor([0.3, -2.0], dtype=torch.float64)
+    batch = planner.plan_batch(rh, goal, peds, robot_heading=heading)
+    assert batch.command.shape == (2, 2)
+    for b in range(2):
+        one = planner.plan(rh[b], goal[b], peds[b], robot_heading=heading[b])
+        torch.testing.assert_close(batch.command[b], one.command, rtol=1e-10, atol=1e-12)
