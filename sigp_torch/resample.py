@@ -4,6 +4,8 @@ A robot's tracker logs people (and the robot) at its own rate; the planner
 reads histories ``dt`` apart (``SIGPConfig.dt``). ``resample_history`` turns
 the log into the planner's ``(n, m, 2)`` history and ``(n, m)`` mask
 (interpolating between measured entries, never inventing unmeasured ones).
+``interpolate_track`` samples one person's irregularly timed track at given
+times (the rule ``tracks.TrackBuffer`` and ``data.bags`` share).
 """
 
 from __future__ import annotations
@@ -66,3 +68,35 @@ def resample_history(
         mask = mask & ~before[:, None]
     val = np.where(mask[..., None], val, 0.0)
     return np.transpose(val, (1, 0, 2)), mask.T
+
+
+def interpolate_track(
+    times: np.ndarray,
+    xy: np.ndarray,
+    query: np.ndarray,
+    max_gap: float,
+    tol: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One track, observed at strictly increasing ``times`` ``(K,)`` with positions
+    ``xy`` ``(K, 2)``, sampled at ``query`` ``(q,)`` (same unit as ``times``).
+
+    A query within ``tol`` of an observation takes it exactly; one between two
+    observations at most ``max_gap`` apart is their linear interpolation;
+    anything else (before the first, after the last observation, inside a
+    longer gap) is not observed: nothing is extrapolated.
+
+    Returns ``values (q, 2)`` (0 where not observed) and ``ok (q,)`` bool.
+    """
+    t = np.asarray(times, dtype=np.float64)
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    q = np.asarray(query, dtype=np.float64)
+    last = len(t) - 1
+    i = np.minimum(np.searchsorted(t, q - tol), last)  # the first observation at or after q - tol
+    exact = np.abs(t[i] - q) <= tol
+    j = np.searchsorted(t, q)  # t[j - 1] < q <= t[j]
+    lo, hi = np.clip(j - 1, 0, last), np.minimum(j, last)
+    between = (j > 0) & (j <= last) & (t[hi] - t[lo] <= max_gap)
+    ok = exact | between
+    lin = np.stack([np.interp(q, t, p[:, 0]), np.interp(q, t, p[:, 1])], -1)
+    vals = np.where(exact[:, None], p[i], lin)
+    return np.where(ok[:, None], vals, 0.0), ok

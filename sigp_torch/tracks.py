@@ -13,7 +13,8 @@ observations of every id and resamples them::
 
 At each query time ``now - (history - 1 - j) * dt`` a person's position is the
 linear interpolation of the two observations around it, when they are at most
-``max_gap`` seconds apart; an exact observation is used as is. Query times
+``max_gap`` seconds apart; an exact observation is used as is
+(``resample.interpolate_track``, the rule ``data.bags`` resamples recordings by). Query times
 before a person's first or after their last observation are masked (nothing
 is extrapolated), so an id that vanishes becomes masked step by step and is
 dropped once no query time of the window sees it. Observations older than
@@ -24,7 +25,10 @@ from typing import Dict, Hashable, List, Optional, Sequence, Tuple
 
 import math
 
+import numpy as np
 import torch
+
+from .resample import interpolate_track
 
 __all__ = ["TrackBuffer"]
 
@@ -114,20 +118,6 @@ class TrackBuffer:
                 del self._times[pid], self._xy[pid]
                 self._order.remove(pid)
 
-    def _sample(self, pid: Hashable, q: float) -> Optional[Tuple[float, float]]:
-        ts, xy = self._times[pid], self._xy[pid]
-        j = bisect_left(ts, q)
-        if j < len(ts) and abs(ts[j] - q) <= 1e-9:
-            return xy[j]
-        if j == 0 or j == len(ts):
-            return None  # before the first or after the last observation: never extrapolated
-        t0, t1 = ts[j - 1], ts[j]
-        if t1 - t0 > self.max_gap:
-            return None
-        a = (q - t0) / (t1 - t0)
-        (x0, y0), (x1, y1) = xy[j - 1], xy[j]
-        return x0 + a * (x1 - x0), y0 + a * (y1 - y0)
-
     def scene(self, now: Optional[float] = None) -> Tuple[torch.Tensor, torch.Tensor, List[Hashable]]:
         """``peds_history (n, history, 2)``, ``peds_mask (n, history)`` and the ``n`` ids
         (in order of first appearance) of everybody observed within the window
@@ -146,12 +136,13 @@ class TrackBuffer:
         times = [float(now) - (m - 1 - j) * self.dt for j in range(m)]
         rows, masks, ids = [], [], []
         for pid in self._order:
-            vals = [self._sample(pid, q) for q in times]
-            if all(v is None for v in vals):
+            vals, ok = interpolate_track(np.asarray(self._times[pid]), np.asarray(self._xy[pid]), np.asarray(times),
+                                         self.max_gap, tol=1e-9)
+            if not ok.any():
                 continue
-            rows.append([v if v is not None else (0.0, 0.0) for v in vals])
-            masks.append([v is not None for v in vals])
+            rows.append(vals)
+            masks.append(ok)
             ids.append(pid)
-        hist = torch.tensor(rows, dtype=torch.float64).reshape(len(ids), m, 2).to(self.dtype)
-        mask = torch.tensor(masks, dtype=torch.bool).reshape(len(ids), m)
+        hist = torch.from_numpy(np.asarray(rows, dtype=np.float64).reshape(len(ids), m, 2)).to(self.dtype)
+        mask = torch.from_numpy(np.asarray(masks, dtype=bool).reshape(len(ids), m))
         return hist, mask, ids

@@ -32,6 +32,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from ..resample import interpolate_track
 from .recordings import FRAME_STEP, NOMINAL_DT, Recording
 
 __all__ = ["BUILTIN_MAPPINGS", "TrackMapping", "BagSource", "load_mapping", "resolve_mapping",
@@ -392,8 +393,8 @@ def resample_tracks(times_ns, ids, xy, *, dt: float = NOMINAL_DT, max_gap: float
         k = int(dup[0])
         raise ValueError(f"{what}: person {p[k]} is observed twice at t = {t[k] / 1e9:.9g} s (equal time stamps: "
                          "with header stamps that are not set, use --time log)")
-    # a new segment starts at every new person and after every gap
-    cut = np.flatnonzero((p[1:] != p[:-1]) | (np.diff(t) > gap)) + 1
+    # per person: the grid times within their track, by the rule TrackBuffer uses too
+    cut = np.flatnonzero(p[1:] != p[:-1]) + 1
     out_k, out_p, out_xy = [], [], []
     for a, b in zip(np.r_[0, cut], np.r_[cut, len(t)]):
         k0 = -(-int(t[a]) // step)  # ceil
@@ -401,11 +402,13 @@ def resample_tracks(times_ns, ids, xy, *, dt: float = NOMINAL_DT, max_gap: float
         if k1 < k0:
             continue
         ks = np.arange(k0, k1 + 1, dtype=np.int64)
-        tq = (ks * step).astype(np.float64)
-        ts = t[a:b].astype(np.float64)  # exact (ns below 2**53); np.interp is exact at the samples
-        out_k.append(ks)
-        out_p.append(np.full(ks.shape, p[a]))
-        out_xy.append(np.stack([np.interp(tq, ts, q[a:b, 0]), np.interp(tq, ts, q[a:b, 1])], axis=1))
+        # ns as float64 are exact below 2**53; tol 0: an exact hit is a sample at the grid time
+        vals, ok = interpolate_track(t[a:b], q[a:b], ks * step, max_gap=gap, tol=0.0)
+        if not ok.any():
+            continue
+        out_k.append(ks[ok])
+        out_p.append(np.full(int(ok.sum()), p[a]))
+        out_xy.append(vals[ok])
     if not out_k:
         raise ValueError(f"{what}: no person is observed at any multiple of {dt:g} s (tracks too short)")
     ks, ps, pos = np.concatenate(out_k), np.concatenate(out_p), np.concatenate(out_xy)
