@@ -25,22 +25,21 @@ import torch
 from torch import nn
 
 from .bases import HeuristicProposer
-from .config import SIGPConfig
+from .config import CrowdModelConfig, SIGPConfig
+from .crowd_model import CROWD_MODULE, upgrade_state_keys
 from .planner import SIGPPlanner
 from .resources import bundled_file
 
 FORMAT = "sigp-torch/planner"
-VERSION = 1
+VERSION = 2  # 2: the crowd model is the ``crowd.*`` sub-module (version 1 keys are renamed on load)
 DEFAULT_NAME = "default.pt"
 
 PathLike = Union[str, "os.PathLike[str]"]
 
-#: SIGPConfig fields that belong to the crowd model (taken from the checkpoint
-#: by ``load_crowd_model``); every other field describes the robot and the
-#: planner's own settings.
-CROWD_FIELDS = ("dt", "horizon", "history", "ped_intents", "ped_flex_scales", "ped_goal_noise")
-#: Parameters and buffers of the crowd model (state-dict key prefixes).
-CROWD_PREFIXES = ("ped_kernel.", "raw_ped_flex", "ped_flex_logits", "proposer.")
+#: SIGPConfig fields that belong to the crowd model (``CrowdModelConfig``, taken
+#: from the checkpoint by ``load_crowd_model``); every other field describes the
+#: robot and the planner's own settings.
+CROWD_FIELDS = tuple(f.name for f in dataclasses.fields(CrowdModelConfig))
 
 
 def default_checkpoint_path() -> Path:
@@ -151,8 +150,20 @@ def read_checkpoint(path: Optional[PathLike] = None) -> Dict[str, Any]:
         data = torch.load(p, map_location="cpu", weights_only=True)
     except Exception:  # noqa: BLE001 - torch raises many types here; all mean "not a checkpoint"
         raise ValueError(f"checkpoint {p}: {_describe(kind)}") from None
+    data = upgrade_checkpoint(data)
     validate_checkpoint(data, str(p))
     return data
+
+
+def upgrade_checkpoint(data: Any) -> Any:
+    """A checkpoint ``dict`` of an older format version in the current one (a new
+    dict; the argument is not changed): version 1's crowd-model keys
+    (``ped_kernel.*``, ``raw_ped_flex``, ``ped_flex_logits``, ``proposer.*``) become
+    ``crowd.*``. Anything that is not a version-1 checkpoint is returned as it is."""
+    if not isinstance(data, dict) or data.get("format") != FORMAT or data.get("version") != 1 \
+            or not isinstance(data.get("state_dict"), dict):
+        return data
+    return {**data, "version": VERSION, "state_dict": upgrade_state_keys(data["state_dict"])}
 
 
 def _finite_tensor(key: str, v: Any, source: str) -> None:
@@ -190,8 +201,9 @@ def _expected_shapes(cfg: SIGPConfig, spec: Dict[str, Any], source: str) -> Dict
         proposer = LearnedProposer.state_shapes(**kwargs)
     else:
         raise ValueError(f"{source}: unknown proposer {name!r} (known: 'heuristic', 'learned')")
-    shapes = {k: tuple(v.shape) for k, v in SIGPPlanner(cfg).state_dict().items() if not k.startswith("proposer.")}
-    shapes.update({"proposer." + k: v for k, v in proposer.items()})
+    prefix = f"{CROWD_MODULE}.proposer."
+    shapes = {k: tuple(v.shape) for k, v in SIGPPlanner(cfg).state_dict().items() if not k.startswith(prefix)}
+    shapes.update({prefix + k: v for k, v in proposer.items()})
     return shapes
 
 
@@ -251,6 +263,7 @@ def validate_checkpoint(data: Any, source: str = "checkpoint") -> SIGPConfig:
 def planner_from_dict(data: Dict[str, Any], **config_changes: Any) -> SIGPPlanner:
     """Rebuild a planner from a checkpoint ``dict``; ``config_changes`` replace config fields.
     A parameter the changed config no longer fits is an error naming it (never dropped)."""
+    data = upgrade_checkpoint(data)
     cfg = SIGPConfig.from_dict({**data["config"], **config_changes})
     planner = SIGPPlanner(cfg, proposer=build_proposer(data["proposer"], cfg))
     state = data["state_dict"]
@@ -266,7 +279,7 @@ def planner_from_dict(data: Dict[str, Any], **config_changes: Any) -> SIGPPlanne
                                     f"shape changed: {', '.join(misfit)}" if misfit else "") if x)
         hint = f" after the config changes {sorted(config_changes)}" if config_changes else ""
         raise ValueError(f"checkpoint does not fit the planner{hint}: {why}")
-    planner.load_state_dict(state, strict=False)
+    planner.load_state_dict({**own, **state})  # strict; a buffer the file lacks keeps its config value
     planner.to(cfg.torch_dtype)
     planner.eval()
     return planner
@@ -286,9 +299,10 @@ def load_crowd_model(path: Optional[PathLike] = None, config: Optional[SIGPConfi
                      **config_changes: Any) -> SIGPPlanner:
     """A planner with a checkpoint's learned crowd model and a robot side of your own.
 
-    The crowd model is the checkpoint's pedestrian kernel, flexibility scales
-    and their log-prior, intention proposer and the ``CROWD_FIELDS`` of its
-    config. Everything else (robot kernel, robot bases, radii, margin, speed
+    The crowd model is the checkpoint's ``crowd`` sub-module (``CrowdModel``:
+    pedestrian kernel, flexibility scales and their log-prior, intention
+    proposer) and the crowd part of its config (``CrowdModelConfig``,
+    ``CROWD_FIELDS``). Everything else (robot kernel, robot bases, radii, margin, speed
     limit, interaction weight, selection, dtype) comes from ``config``
     (default ``SIGPConfig()``), then ``config_changes``, which may also
     override crowd fields that do not change a parameter's shape
@@ -300,23 +314,21 @@ def load_crowd_model(path: Optional[PathLike] = None, config: Optional[SIGPConfi
     data = read_checkpoint(path)
     stored = SIGPConfig.from_dict(data["config"])
     base = config if config is not None else SIGPConfig()
-    cfg = dataclasses.replace(base, **{f: getattr(stored, f) for f in CROWD_FIELDS})
-    cfg = dataclasses.replace(cfg, **config_changes)
+    cfg = dataclasses.replace(base.with_part(stored.part("crowd")), **config_changes)
     planner = SIGPPlanner(cfg, proposer=build_proposer(data["proposer"], cfg))
-    own = planner.state_dict()
-    prefixes = CROWD_PREFIXES
-    if "ped_flex_scales" in config_changes:
-        prefixes = tuple(p for p in prefixes if p not in ("raw_ped_flex", "ped_flex_logits"))
-    state = {k: v for k, v in data["state_dict"].items() if k.startswith(prefixes)}
-    bad = sorted(k for k, v in state.items() if k not in own or own[k].shape != v.shape)
+    prefix = CROWD_MODULE + "."
+    state = {k[len(prefix):]: v for k, v in data["state_dict"].items() if k.startswith(prefix)}
+    own = planner.crowd.state_dict()
+    if "ped_flex_scales" in config_changes:  # the given scales, with a uniform prior over them
+        state.update({k: own[k] for k in ("raw_flex", "flex_logits")})
+    bad = sorted(prefix + k for k, v in state.items() if k not in own or own[k].shape != v.shape)
     if bad:
         raise ValueError(f"load_crowd_model: the crowd model of {path or 'the default checkpoint'} does not fit "
                          f"this config ({', '.join(bad)}); do not change the crowd fields' shapes")
-    missing = sorted(k for k in own if k.startswith(prefixes) and k not in state
-                     and k in dict(planner.named_parameters()))
+    missing = sorted(prefix + k for k in own if k not in state)
     if missing:
         raise ValueError(f"load_crowd_model: checkpoint lacks crowd parameters {missing}")
-    planner.load_state_dict(state, strict=False)
+    planner.crowd.load_state_dict(state)  # strict: exactly the crowd model, nothing else of the planner
     planner.to(cfg.torch_dtype)
     planner.eval()
     return planner

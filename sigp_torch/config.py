@@ -1,6 +1,6 @@
 """Typed configuration of the planner."""
 import numbers
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Dict, Tuple
 
 import torch
@@ -14,8 +14,100 @@ DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
 @dataclass(frozen=True)
-class SIGPConfig:
-    """Everything the planner needs besides learned parameters.
+class CrowdModelConfig:
+    """The crowd model's part of ``SIGPConfig``: what a checkpoint's learned
+    pedestrian model (``SIGPPlanner.crowd``, a ``CrowdModel``) was fitted
+    with and is loaded with (``load_crowd_model`` takes exactly these
+    fields from the checkpoint). Fields: see ``SIGPConfig``."""
+
+    dt: float = 0.4
+    horizon: int = 12
+    history: int = 8
+    ped_intents: Tuple[Tuple[float, ...], ...] = (
+        (1.0, 0.0, 0.0), (1.0, 0.3, -3.0), (1.0, -0.3, -3.0), (1.0, 0.6, -5.0), (1.0, -0.6, -5.0),
+        (0.5, 0.0, -3.0), (0.75, 0.0, -1.5), (1.3, 0.0, -3.0))
+    ped_flex_scales: Tuple[float, ...] = (0.1, 0.3)
+    ped_goal_noise: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+
+    @property
+    def ped_intent_table(self) -> Tuple[Tuple[float, float, float], ...]:
+        """``ped_intents`` as ``(speed_factor, turn_angle, log_prior)`` triples."""
+        return tuple((float(p[0]), float(p[1]), float(p[2]) if len(p) == 3 else 0.0) for p in self.ped_intents)
+
+    @property
+    def num_ped_bases(self) -> int:
+        """``K``."""
+        return len(self.ped_intents) * len(self.ped_flex_scales)
+
+
+@dataclass(frozen=True)
+class RobotSideConfig:
+    """The robot's part of ``SIGPConfig``: its body, limits, bases and the
+    contact geometry. Fields: see ``SIGPConfig``."""
+
+    robot_history: int = 2
+    robot_radius: float = 0.3
+    ped_radius: float = 0.3
+    safety_margin: float = 0.25
+    max_speed: float = 1.0
+    robot_speeds: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+    robot_laterals: Tuple[float, ...] = (-3.0, -2.5, -2.0, -1.6, -1.2, -0.8, -0.5, -0.2,
+                                         0.2, 0.5, 0.8, 1.2, 1.6, 2.0, 2.5, 3.0)
+    robot_flex_scales: Tuple[float, ...] = (0.25,)
+    robot_goal_noise: float = 0.1
+    robot_via_noise: float = 0.3
+    robot_progress_weight: float = 6.0
+    evasive_moves: Tuple[Tuple[float, float, float], ...] = (
+        (0.0, 0.0, 0.8), (-0.6, 0.0, 1.2), (0.0, 0.5, 0.8), (0.0, -0.5, 0.8), (0.0, 1.0, 1.2), (0.0, -1.0, 1.2),
+        (-0.5, 0.8, 1.2), (-0.5, -0.8, 1.2))
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+
+
+@dataclass(frozen=True)
+class InferenceConfig:
+    """The inference part of ``SIGPConfig``: overlap, interaction, chance
+    constraint, selection and precision. Fields: see ``SIGPConfig``."""
+
+    overlap: str = "pointwise"
+    pointwise_method: str = "table"
+    overlap_substeps: int = 1
+    interaction_weight: float = 2.0
+    safety_horizon: float = 1.6
+    max_collision_prob: float = 0.05
+    risk_weights: str = "prior"
+    selection: str = "star"
+    num_samples: int = 500
+    max_enumeration: int = 200_000
+    seed: int = 0
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+
+
+#: The parts of ``SIGPConfig``, by name (``SIGPConfig.part(name)``).
+CONFIG_PARTS = {"crowd": CrowdModelConfig, "robot": RobotSideConfig, "inference": InferenceConfig}
+
+
+def _check_types(cfg: Any) -> None:
+    """Every field of a config dataclass with the type of its default (lists -> tuples)."""
+    for f in fields(cfg):
+        object.__setattr__(cfg, f.name, _typed(f.name, getattr(cfg, f.name), f.default, type(cfg).__name__))
+
+
+@dataclass(frozen=True)
+class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
+    """Everything the planner needs besides learned parameters, in three parts
+    (``part(name)``, ``with_part(part)``): the crowd model's
+    (``CrowdModelConfig``: ``dt``, ``horizon``, ``history``, ``ped_*`` of the
+    bases), the robot's (``RobotSideConfig``: radii, margin, speed, robot
+    bases) and inference (``InferenceConfig``). The fields stay flat:
+    ``SIGPConfig(max_speed=0.8)``, ``cfg.max_speed``, ``dataclasses.replace``.
 
     Time and geometry:
         dt: planner step (s); history and horizon are sampled at this step.
@@ -72,45 +164,8 @@ class SIGPConfig:
         dtype: ``"float32"`` | ``"float64"``.
     """
 
-    dt: float = 0.4
-    horizon: int = 12
-    history: int = 8
-    robot_history: int = 2
-    robot_radius: float = 0.3
-    ped_radius: float = 0.3
-    safety_margin: float = 0.25
-    max_speed: float = 1.0
-    ped_intents: Tuple[Tuple[float, ...], ...] = (
-        (1.0, 0.0, 0.0), (1.0, 0.3, -3.0), (1.0, -0.3, -3.0), (1.0, 0.6, -5.0), (1.0, -0.6, -5.0),
-        (0.5, 0.0, -3.0), (0.75, 0.0, -1.5), (1.3, 0.0, -3.0))
-    ped_flex_scales: Tuple[float, ...] = (0.1, 0.3)
-    ped_goal_noise: float = 0.5
-    robot_speeds: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
-    robot_laterals: Tuple[float, ...] = (-3.0, -2.5, -2.0, -1.6, -1.2, -0.8, -0.5, -0.2,
-                                         0.2, 0.5, 0.8, 1.2, 1.6, 2.0, 2.5, 3.0)
-    robot_flex_scales: Tuple[float, ...] = (0.25,)
-    robot_goal_noise: float = 0.1
-    robot_via_noise: float = 0.3
-    robot_progress_weight: float = 6.0
-    overlap: str = "pointwise"
-    pointwise_method: str = "table"
-    overlap_substeps: int = 1
-    interaction_weight: float = 2.0
-    safety_horizon: float = 1.6
-    max_collision_prob: float = 0.05
-    risk_weights: str = "prior"
-    evasive_moves: Tuple[Tuple[float, float, float], ...] = (
-        (0.0, 0.0, 0.8), (-0.6, 0.0, 1.2), (0.0, 0.5, 0.8), (0.0, -0.5, 0.8), (0.0, 1.0, 1.2), (0.0, -1.0, 1.2),
-        (-0.5, 0.8, 1.2), (-0.5, -0.8, 1.2))
-    selection: str = "star"
-    num_samples: int = 500
-    max_enumeration: int = 200_000
-    seed: int = 0
-    dtype: str = "float32"
-
     def __post_init__(self) -> None:
-        for f in fields(self):  # every field's type, named (``dt="0.4"``, ``horizon=12.5``); lists -> tuples
-            object.__setattr__(self, f.name, _typed(f.name, getattr(self, f.name), f.default))
+        _check_types(self)  # every field's type, named (``dt="0.4"``, ``horizon=12.5``); lists -> tuples
 
         def bad(name: str, why: str) -> None:
             raise ValueError(f"SIGPConfig.{name}: {why}, got {getattr(self, name)!r}")
@@ -167,19 +222,29 @@ class SIGPConfig:
         return len(self.evasive_moves) * len(self.robot_flex_scales)
 
     @property
-    def ped_intent_table(self) -> Tuple[Tuple[float, float, float], ...]:
-        """``ped_intents`` as ``(speed_factor, turn_angle, log_prior)`` triples."""
-        return tuple((float(p[0]), float(p[1]), float(p[2]) if len(p) == 3 else 0.0) for p in self.ped_intents)
-
-    @property
-    def num_ped_bases(self) -> int:
-        """``K``."""
-        return len(self.ped_intents) * len(self.ped_flex_scales)
-
-    @property
     def contact_distance(self) -> float:
         """Robot-pedestrian contact distance used by the overlap (m)."""
         return self.robot_radius + self.ped_radius + self.safety_margin
+
+    def part(self, name: str) -> Any:
+        """One part of this config: ``"crowd"`` (``CrowdModelConfig``), ``"robot"``
+        (``RobotSideConfig``) or ``"inference"`` (``InferenceConfig``)."""
+        if name not in CONFIG_PARTS:
+            raise ValueError(f"SIGPConfig.part: name must be one of {tuple(CONFIG_PARTS)}, got {name!r}")
+        cls = CONFIG_PARTS[name]
+        return cls(**{f.name: getattr(self, f.name) for f in fields(cls)})
+
+    @property
+    def crowd(self) -> CrowdModelConfig:
+        """The crowd model's part (``part("crowd")``)."""
+        return self.part("crowd")
+
+    def with_part(self, part: Any) -> "SIGPConfig":
+        """This config with every field of ``part`` (a ``CONFIG_PARTS`` instance) taken from it."""
+        if type(part) not in CONFIG_PARTS.values():
+            raise ValueError(f"SIGPConfig.with_part: expected one of {[c.__name__ for c in CONFIG_PARTS.values()]}, "
+                             f"got {type(part).__name__}")
+        return replace(self, **{f.name: getattr(part, f.name) for f in fields(part)})
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain dict (lists for tuples), safe for ``torch.save(..., weights_only)`` and JSON."""
@@ -199,11 +264,11 @@ class SIGPConfig:
         return cls(**d)
 
 
-def _typed(name: str, value: Any, default: Any) -> Any:
+def _typed(name: str, value: Any, default: Any, owner: str = "SIGPConfig") -> Any:
     """``value`` for field ``name`` with the type of its ``default`` (lists become tuples);
     a ``ValueError`` naming the field when the type is wrong."""
     def bad(what: str) -> ValueError:
-        return ValueError(f"SIGPConfig.{name}: expected {what}, got {value!r} ({type(value).__name__})")
+        return ValueError(f"{owner}.{name}: expected {what}, got {value!r} ({type(value).__name__})")
 
     def number(v: Any) -> bool:  # numpy scalars included (numbers.Real)
         return isinstance(v, numbers.Real) and not isinstance(v, (bool, np_bool))

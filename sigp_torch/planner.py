@@ -11,8 +11,9 @@ import torch
 from torch import nn
 
 from . import core
-from .bases import Bases, HeuristicProposer
+from .bases import Bases
 from .config import SIGPConfig
+from .crowd_model import CrowdModel
 from .core import CoreTerms, PlannerParams, PlanSettings, settings_from_config
 from .kernels import TimeKernel
 from .numerics import inv_softplus
@@ -88,10 +89,12 @@ def _to_world(mean: torch.Tensor, origin: torch.Tensor) -> torch.Tensor:
 class SIGPPlanner(nn.Module):
     """Sparse interacting GP planner.
 
-    Learnable parts (plain parameters, softplus-constrained): the robot's and
-    the pedestrians' time kernels, the flexibility scales (stored raw) and
-    their log-priors, and the intention proposer (``HeuristicProposer`` by
-    default; any module with the same ``forward`` can replace it).
+    Learnable parts (plain parameters, softplus-constrained): the robot's time
+    kernel and flexibility scales (stored raw) with their log-prior, and the
+    crowd model ``crowd`` (``CrowdModel``: the pedestrians' kernel, flexibility
+    scales and log-prior, and the intention proposer, ``HeuristicProposer`` by
+    default; any module with the same ``forward`` can replace it), which is
+    what ``load_crowd_model`` takes from a checkpoint.
 
     Example::
 
@@ -106,16 +109,11 @@ class SIGPPlanner(nn.Module):
         cfg = config if config is not None else SIGPConfig()
         self.config = cfg
         dt = cfg.torch_dtype
-        self.ped_kernel = ped_kernel if ped_kernel is not None else TimeKernel()
+        self.crowd = CrowdModel(cfg.part("crowd"), dt, kernel=ped_kernel, proposer=proposer)
         self.robot_kernel = robot_kernel if robot_kernel is not None else TimeKernel()
-        self.ped_kernel.to(dt)
         self.robot_kernel.to(dt)
-        self.raw_ped_flex = nn.Parameter(inv_softplus(torch.tensor(cfg.ped_flex_scales, dtype=dt)))
         self.raw_robot_flex = nn.Parameter(inv_softplus(torch.tensor(cfg.robot_flex_scales, dtype=dt)))
-        self.ped_flex_logits = nn.Parameter(torch.zeros(len(cfg.ped_flex_scales), dtype=dt))
         self.robot_flex_logits = nn.Parameter(torch.zeros(len(cfg.robot_flex_scales), dtype=dt))
-        self.proposer = proposer if proposer is not None else HeuristicProposer(
-            torch.tensor(cfg.ped_intent_table, dtype=dt))
         self.register_buffer("robot_speeds", torch.tensor(cfg.robot_speeds, dtype=dt), persistent=False)
         self.register_buffer("robot_laterals", torch.tensor(cfg.robot_laterals, dtype=dt), persistent=False)
         self.register_buffer("evasive_moves", torch.tensor(cfg.evasive_moves, dtype=dt).reshape(-1, 3),
@@ -123,9 +121,30 @@ class SIGPPlanner(nn.Module):
         self._generator = torch.Generator().manual_seed(cfg.seed)
 
     # ----------------------------------------------------------------- parts
+    # The crowd model's members, by the names they had before it was a sub-module.
+    @property
+    def ped_kernel(self) -> TimeKernel:
+        """The crowd model's pedestrian kernel (``crowd.kernel``)."""
+        return self.crowd.kernel
+
+    @property
+    def raw_ped_flex(self) -> nn.Parameter:
+        """``crowd.raw_flex``."""
+        return self.crowd.raw_flex
+
+    @property
+    def ped_flex_logits(self) -> nn.Parameter:
+        """``crowd.flex_logits``."""
+        return self.crowd.flex_logits
+
+    @property
+    def proposer(self) -> nn.Module:
+        """The crowd model's intention proposer (``crowd.proposer``)."""
+        return self.crowd.proposer
+
     def ped_flex(self) -> torch.Tensor:
         """Pedestrian flexibility scales ``(S,)``."""
-        return nn.functional.softplus(self.raw_ped_flex)
+        return self.crowd.flex()
 
     def robot_flex(self) -> torch.Tensor:
         """Robot flexibility scales ``(S_r,)``."""
@@ -138,8 +157,8 @@ class SIGPPlanner(nn.Module):
         dt = cfg.torch_dtype
         table = noncollision_table(dt, self.robot_speeds.device) if cfg.pointwise_method == "table" \
             else self.robot_speeds.new_zeros(0)
-        return PlannerParams(self.robot_kernel.hyper(), self.ped_kernel.hyper(), self.robot_flex(), self.ped_flex(),
-                             torch.log_softmax(self.robot_flex_logits, -1), torch.log_softmax(self.ped_flex_logits, -1),
+        return PlannerParams(self.robot_kernel.hyper(), self.crowd.kernel.hyper(), self.robot_flex(), self.crowd.flex(),
+                             torch.log_softmax(self.robot_flex_logits, -1), self.crowd.log_flex_prior(),
                              self.robot_speeds, self.robot_laterals, self.evasive_moves, table)
 
     def settings(self) -> PlanSettings:
@@ -398,9 +417,8 @@ class SIGPPlanner(nn.Module):
         proposer = None if "ped_intents" in changes else copy.deepcopy(self.proposer)
         new = SIGPPlanner(dataclasses.replace(self.config, **changes), proposer=proposer)
         own = self.state_dict()
-        theirs = new.state_dict()
-        new.load_state_dict({k: v for k, v in own.items() if k in theirs and theirs[k].shape == v.shape},
-                            strict=False)
+        theirs = new.state_dict()  # what the new config does not change the shape of is carried over
+        new.load_state_dict({**theirs, **{k: v for k, v in own.items() if k in theirs and theirs[k].shape == v.shape}})
         if getattr(self, "profile", None) is not None:
             new.profile = self.profile
         return new

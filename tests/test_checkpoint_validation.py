@@ -32,30 +32,30 @@ def _edit(shipped, fn):
 @pytest.mark.parametrize("value, needle", [(float("inf"), "non-finite"), (1e30, "outside"),
                                            (float("nan"), "non-finite"), (-1e30, "outside")])
 def test_bad_flexibility_values_are_refused(tmp_path, shipped, value, needle):
-    data = _edit(shipped, lambda d: d["state_dict"]["raw_ped_flex"].fill_(value))
+    data = _edit(shipped, lambda d: d["state_dict"]["crowd.raw_flex"].fill_(value))
     p = _write(tmp_path, data)
     for load in (load_planner, load_crowd_model, lambda q: SIGPPlanner.from_checkpoint(q, crowd_only=True)):
-        with pytest.raises(ValueError, match=f"raw_ped_flex.*{needle}|{needle}.*raw_ped_flex") as err:
+        with pytest.raises(ValueError, match=f"crowd.raw_flex.*{needle}|{needle}.*crowd.raw_flex") as err:
             load(p)
         assert str(p) in str(err.value)
 
 
 def test_nan_network_weight_is_refused_naming_it(tmp_path, shipped):
-    data = _edit(shipped, lambda d: d["state_dict"]["proposer.head.weight"].__setitem__((0, 0), float("nan")))
+    data = _edit(shipped, lambda d: d["state_dict"]["crowd.proposer.head.weight"].__setitem__((0, 0), float("nan")))
     with pytest.raises(ValueError, match=r"proposer\.head\.weight.*non-finite"):
         load_planner(_write(tmp_path, data))
 
 
 def test_missing_or_misshaped_parameter_is_never_dropped(tmp_path, shipped):
-    data = _edit(shipped, lambda d: d["state_dict"].pop("ped_kernel.raw_noise_scale"))
+    data = _edit(shipped, lambda d: d["state_dict"].pop("crowd.kernel.raw_noise_scale"))
     p = _write(tmp_path, data)
-    with pytest.raises(ValueError, match="ped_kernel.raw_noise_scale"):
+    with pytest.raises(ValueError, match="crowd.kernel.raw_noise_scale"):
         SIGPPlanner.from_checkpoint(p, max_speed=1.5)
     data = _edit(shipped, lambda d: d["state_dict"].__setitem__("raw_robot_flex", torch.zeros(3)))
     with pytest.raises(ValueError, match="raw_robot_flex.*shape"):
         SIGPPlanner.from_checkpoint(_write(tmp_path, data, "b.pt"), max_speed=1.5)
     # a config change that reshapes a learned parameter is an error naming it, not untrained defaults
-    with pytest.raises(ValueError, match="raw_ped_flex"):
+    with pytest.raises(ValueError, match="crowd.raw_flex"):
         load_planner(None, ped_flex_scales=(0.1, 0.2, 0.3))
     ok = SIGPPlanner.from_checkpoint(None, max_speed=1.5)
     ref = load_planner(None)

@@ -63,7 +63,7 @@ def test_load_crowd_model_takes_the_crowd_and_leaves_the_robot_side_to_the_calle
         assert getattr(cfg, f) == getattr(nav, f), f
     state = planner.state_dict()
     crowd_keys = [k for k in data["state_dict"]
-                  if k.startswith(("ped_kernel.", "raw_ped_flex", "ped_flex_logits", "proposer."))]
+                  if k.startswith("crowd.")]
     assert len(crowd_keys) > 10
     for k in crowd_keys:
         assert torch.equal(state[k].to(data["state_dict"][k].dtype), data["state_dict"][k]), k
@@ -74,14 +74,14 @@ def test_load_crowd_model_takes_the_crowd_and_leaves_the_robot_side_to_the_calle
     # overriding the flexibility scales keeps them (uniform prior); the rest stays learned
     over = load_crowd_model(None, config=nav, ped_flex_scales=(0.1, 0.3))
     assert over.ped_flex().tolist() == pytest.approx([0.1, 0.3], rel=1e-5)
-    assert torch.equal(over.state_dict()["ped_kernel.raw_acceleration"], state["ped_kernel.raw_acceleration"])
+    assert torch.equal(over.state_dict()["crowd.kernel.raw_acceleration"], state["crowd.kernel.raw_acceleration"])
     # the robot plans within its own speed limit
     out = planner.plan(torch.tensor([[0.0, -0.4], [0.0, 0.0]]), torch.tensor([0.0, 4.0]),
                        torch.tensor([[[2.0 - 0.4 * i, 1.0] for i in range(8)]]))
     assert torch.isfinite(out.velocity).all() and float(out.velocity.norm()) <= 1.2 + 1e-5
     # a crowd parameter whose shape does not fit is an error naming it
-    data["state_dict"]["raw_ped_flex"] = torch.zeros(3)
+    data["state_dict"]["crowd.raw_flex"] = torch.zeros(3)
     bad = tmp_path / "bad.pt"
     torch.save(data, bad)
-    with pytest.raises(ValueError, match="raw_ped_flex"):
+    with pytest.raises(ValueError, match="crowd.raw_flex"):
         load_crowd_model(bad, config=nav)

@@ -136,7 +136,7 @@ def test_gradients_reach_every_learnable_parameter():
     out = JointNLL(planner)(pos, mask, am, 4)
     out["nll"].backward()
     names = [n for n, p in planner.named_parameters() if p.requires_grad]
-    assert any(n.startswith("proposer.social_net") for n in names)
+    assert any(n.startswith("crowd.proposer.social_net") for n in names)
     missing = [n for n, p in planner.named_parameters() if p.grad is None or not bool((p.grad != 0).any())]
     assert not missing, f"no gradient reaches {missing}"
 

@@ -84,7 +84,7 @@ def test_checkpoint_gives_the_learned_crowd_model_on_the_navigation_robot_side()
     assert list(cfg.ped_flex_scales) == pytest.approx(stored["config"]["ped_flex_scales"])
     assert type(planner.proposer).__name__ == "LearnedProposer"
     for k, v in stored["state_dict"].items():
-        if k.startswith(("ped_kernel.", "proposer.")):
+        if k.startswith(("crowd.kernel.", "crowd.proposer.")):
             assert torch.equal(planner.state_dict()[k].to(v.dtype), v), k
     # the robot kernel is the navigation default, not the one fitted to pedestrians
     fresh = SIGPController("sigp")._build(info)[0]

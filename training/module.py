@@ -148,8 +148,9 @@ class SIGPTrainingModule(pl.LightningModule):
 
     def configure_optimizers(self) -> Dict[str, Any]:
         h = self.hparams
-        prop = [p for n, p in self.planner.named_parameters() if n.startswith("proposer.") and p.requires_grad]
-        rest = [p for n, p in self.planner.named_parameters() if not n.startswith("proposer.") and p.requires_grad]
+        prop_ids = {id(p) for p in self.planner.proposer.parameters()}
+        prop = [p for p in self.planner.parameters() if id(p) in prop_ids and p.requires_grad]
+        rest = [p for p in self.planner.parameters() if id(p) not in prop_ids and p.requires_grad]
         groups = [{"params": rest, "lr": h.lr, "weight_decay": 0.0}]
         if prop:
             groups.append({"params": prop, "lr": h.proposer_lr or h.lr, "weight_decay": h.weight_decay})
