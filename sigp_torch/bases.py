@@ -232,7 +232,8 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
                       max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
                       via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
                       progress_weight: float = 0.0, traceable: bool = False,
-                      frame: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = None) -> Bases:
+                      frame: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = None,
+                      retime: int = 0) -> Bases:
     """Bases of the robot: its goal through lateral via-points at several speeds.
 
     Args:
@@ -244,6 +245,14 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
         progress_weight: log-prior ``progress_weight * speed`` per intention,
             the robot's preference for progress (0: none).
         frame: ``goal_frame(history, goal)`` if already computed.
+        retime: 0: the target is reached at ``reach / v`` whatever the
+            detour (a wide via-point then needs more than ``v``, and more than
+            ``max_speed``). ``r >= 1``: each intention is timed for its own
+            route (``retimed_robot_bases``): the target at ``path / v`` (the
+            length of the polyline now -> via -> target), then ``r`` passes
+            stretching that time by the mean's peak step speed over
+            ``max_speed``, so that the mean the robot executes keeps within
+            its speed limit, from its current velocity.
 
     Returns:
         ``Bases`` with ``(..., L, T, 2)`` means, ``L = P * Q * S``, intention
@@ -271,6 +280,10 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
         + perp.unsqueeze(-2).unsqueeze(-2) * lat.view(n_q, 1)  # shape: (..., P, Q, 2)
     t_via = t_now + 0.5 * (t_hit - t_now)  # shape: (..., P)
     batch = list(cur.shape[:-1])
+    if retime > 0:
+        return retimed_robot_bases(hyper, history, cur, dist, reach, target, via, t_hist, t_fut, v, lat, max_speed,
+                                   dt, goal_noise, via_noise, flex, log_flex_prior,
+                                   progress_weight * as_dtype(speeds, dtype), retime, traceable)
     # conditioning order: history, target at t_hit, target held at the horizon, via (weighted);
     # the times depend on the speed only: one factor per speed, the laterals its right-hand sides
     centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).unsqueeze(-3).expand(batch + [n_p, n_q, m, 2])
@@ -289,6 +302,67 @@ def robot_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Te
     i = n_p * n_q
     return expand_flexibility_shared(mean.reshape(batch + [i, horizon, 2]), cov, loglik.reshape(batch + [i]), flex,
                                      log_flex_prior)
+
+
+def retimed_robot_bases(hyper: torch.Tensor, history: torch.Tensor, cur: torch.Tensor, dist: torch.Tensor,
+                        reach: torch.Tensor, target: torch.Tensor, via: torch.Tensor, t_hist: torch.Tensor, t_fut: torch.Tensor,
+                        v: torch.Tensor, lat: torch.Tensor, max_speed: float, dt: float, goal_noise: float,
+                        via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
+                        log_progress: torch.Tensor, passes: int, traceable: bool) -> Bases:
+    """The robot's bases timed for their own routes (``robot_bases_hyper`` with ``retime``).
+
+    ``reach (..., P)`` (m) and ``target (..., P, 2)``, ``via (..., P, Q, 2)`` (world frame), ``v (P,)``
+    the speeds (m/s), ``lat (Q,)``, ``log_progress (P,)`` the progress prior.
+    Intention ``(p, q)`` is conditioned on its history, the target at
+    ``t_hit``, held from ``max(t_hit, end of the horizon)``, and the via-point
+    at the middle of the way, ``t_now + (t_hit - t_now) / 2`` (weighted).
+    ``t_hit - t_now`` starts at ``path / v`` with ``path = 2 sqrt((reach / 2)^2
+    + lat^2)`` (at least one step) and is multiplied ``passes`` times by
+    ``clamp(peak / max_speed, 1, 4)``, ``peak`` the largest step speed of the
+    mean over the horizon (from the position now): one factor per
+    intention, the times now depending on the lateral too.
+    """
+    dtype = history.dtype
+    dev = history.device
+    m = history.shape[-2]
+    n_p = v.shape[0]
+    n_q = lat.shape[0]
+    horizon = t_fut.shape[0]
+    batch = list(cur.shape[:-1])
+    t_now = t_hist[-1]
+    # at the goal the frame has no lateral direction: the route is the (zero) reach
+    on = (dist > 1e-6).to(dtype).unsqueeze(-1).unsqueeze(-1)  # shape: (..., 1, 1)
+    legs = torch.stack((0.5 * reach.unsqueeze(-1).expand(batch + [n_p, n_q]), lat * on.expand(batch + [n_p, n_q])),
+                       -1)
+    path = 2.0 * safe_norm(legs)  # shape: (..., P, Q)
+    span = (path / v.view(n_p, 1)).clamp_min(dt)  # shape: (..., P, Q): t_hit - t_now
+    centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).unsqueeze(-3).expand(batch + [n_p, n_q, m, 2])
+    tgt = (target - cur.unsqueeze(-2)).unsqueeze(-2).unsqueeze(-2).expand(batch + [n_p, n_q, 1, 2])
+    y_cond = torch.cat((centred, tgt, tgt, (via - cur.unsqueeze(-2).unsqueeze(-2)).unsqueeze(-2)),
+                       -2).unsqueeze(-3)  # shape: (..., P, Q, 1, C, 2), C = m + 3
+    n_cond = torch.cat((as_dtype(hyper[3], dtype).expand([m]),
+                        torch.full([2], goal_noise * goal_noise, dtype=dtype, device=dev),
+                        torch.full([1], via_noise * via_noise, dtype=dtype, device=dev)), -1)  # shape: (C,)
+    weighted = torch.arange(m + 3, device=dev) == m + 2  # the via-point
+    t_h = t_hist.expand(batch + [n_p, n_q, m])
+    zero = torch.zeros(batch + [n_p, n_q, 1, 2], dtype=dtype, device=dev)
+    mean = zero
+    cov = zero
+    loglik = zero
+    for it in range(passes + 1):
+        t_hit = t_now + span
+        t_cond = torch.cat((t_h, t_hit.unsqueeze(-1), torch.maximum(t_hit, t_fut[-1]).unsqueeze(-1),
+                            (t_now + 0.5 * span).unsqueeze(-1)), -1)  # shape: (..., P, Q, C)
+        mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, None, weighted, t_fut, traceable)
+        if it < passes:
+            steps = torch.cat((zero, mean.squeeze(-3)), -2)  # shape: (..., P, Q, T + 1, 2), from the position now
+            peak = safe_norm(steps[..., 1:, :] - steps[..., :-1, :]).amax(-1) / dt  # shape: (..., P, Q)
+            span = span * (peak / max_speed).clamp(1.0, 4.0)
+    mean = mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)  # shape: (..., P, Q, T, 2)
+    loglik = loglik.squeeze(-1) + log_progress.view(n_p, 1)  # shape: (..., P, Q)
+    i = n_p * n_q
+    return expand_flexibility_shared(mean.reshape(batch + [i, horizon, 2]), cov.reshape(batch + [i, horizon, horizon]),
+                                     loglik.reshape(batch + [i]), flex, log_flex_prior)
 
 
 def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
@@ -336,6 +410,43 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
     return expand_flexibility_shared(mean, cov, loglik, flex, log_flex_prior)
 
 
+def escape_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
+                       headings: int, speed: float, goal_noise: float, flex: torch.Tensor,
+                       log_flex_prior: torch.Tensor, traceable: bool = False,
+                       frame: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = None) -> Bases:
+    """Straight-line escape bases of the robot: from its position now at ``speed``
+    (m/s) along ``headings`` evenly spaced directions, the first towards the goal
+    (angle ``2 pi d / headings`` to its left).
+
+    The mean is the straight line, ``cur + speed u_d tau dt`` at the future steps
+    ``tau = 1..T`` (a holonomic robot's velocity change within one step); the
+    covariance is that of the robot's GP conditioned on its history and on the
+    line's endpoint (``evasive_bases_hyper``'s for a move to it at the horizon).
+    Without a goal direction (at the goal) every escape is a stop.
+
+    Returns ``Bases`` ``(..., D * S, T, 2)``, log-weights the flexibility prior only.
+    """
+    dtype = history.dtype
+    dev = history.device
+    if frame is None:
+        frame = goal_frame(history, goal)
+    cur, _, unit, perp = frame
+    span = horizon * dt
+    ang = torch.arange(headings, dtype=dtype, device=dev) * (2.0 * 3.141592653589793 / headings)  # shape: (D,)
+    cos = torch.cos(ang)
+    sin = torch.sin(ang)
+    moves = torch.stack((speed * span * cos, speed * span * sin, torch.full_like(cos, span)), -1)  # shape: (D, 3)
+    ev = evasive_bases_hyper(hyper, history, goal, dt, horizon, moves, goal_noise, flex, log_flex_prior,
+                             traceable, frame)
+    dirs = unit.unsqueeze(-2) * cos.unsqueeze(-1) + perp.unsqueeze(-2) * sin.unsqueeze(-1)  # shape: (..., D, 2)
+    t = (torch.arange(horizon, dtype=dtype, device=dev) + 1.0) * dt  # shape: (T,)
+    line = cur.unsqueeze(-2).unsqueeze(-2) + speed * dirs.unsqueeze(-2) * t.unsqueeze(-1)  # shape: (..., D, T, 2)
+    s_n = flex.shape[0]
+    batch = list(cur.shape[:-1])
+    mean = line.unsqueeze(-3).expand(batch + [headings, s_n, horizon, 2]).reshape(batch + [headings * s_n, horizon, 2])
+    return Bases(mean, ev.cov, ev.var, ev.log_w, ev.intent_loglik)
+
+
 # Public entry points taking a ``TimeKernel`` module; the ``*_hyper`` twins take
 # its ``hyper()`` tensor and are what scripted (TorchScript) code calls.
 def constant_velocity_estimate(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tensor, dt: float,
@@ -355,7 +466,7 @@ def pedestrian_bases(kernel: TimeKernel, history: torch.Tensor, mask: torch.Tens
 def robot_bases(kernel: TimeKernel, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
                 max_speed: float, speeds: torch.Tensor, laterals: torch.Tensor, goal_noise: float,
                 via_noise: float, flex: torch.Tensor, log_flex_prior: torch.Tensor,
-                progress_weight: float = 0.0) -> Bases:
+                progress_weight: float = 0.0, retime: int = 0) -> Bases:
     """See ``robot_bases_hyper``."""
     return robot_bases_hyper(kernel.hyper(), history, goal, dt, horizon, max_speed, speeds, laterals, goal_noise,
-                             via_noise, flex, log_flex_prior, progress_weight)
+                             via_noise, flex, log_flex_prior, progress_weight, retime=retime)

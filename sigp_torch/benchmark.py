@@ -6,9 +6,12 @@ where it finishes, brute-force enumeration of all ``L K^n`` joint bases of the
 same (star) objective. Reports the median and spread per case and the
 objective each reached on the same scenes.
 """
+import os
+import shutil
 import statistics
+import tempfile
 import time
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import torch
 
@@ -70,7 +73,8 @@ def brute_force_objective(planner: SIGPPlanner, rh, rg, ph, pm) -> torch.Tensor:
 
 def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int = 20,
                   brute_force_limit: float = 5e6, config: Optional[SIGPConfig] = None,
-                  threads: int = 1, profile_n: int = 14, progress=None) -> Dict:
+                  threads: int = 1, profile_n: int = 14, progress=None, latency_sizes: Tuple[int, ...] = (100,),
+                  aoti: bool = True) -> Dict:
     """Run the benchmark; returns a JSON-able dict (see module doc)."""
     torch.set_num_threads(threads)
     cfg = config if config is not None else SIGPConfig()
@@ -124,7 +128,7 @@ def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int =
     return {"threads": threads, "config": cfg.to_dict(), "scenes_per_n": scenes, "rows": rows,
             "profile": {"n": profile_n, "stages_ms": stage_profile(star, prof_scene)},
             "sparsity": sparsity_ratios(star, scenes=scenes),
-            "export_latency": export_latency(star, n=profile_n),
+            "export_latency": export_latency(star, n=profile_n, sizes=latency_sizes, aoti=aoti),
             "torch": torch.__version__}
 
 
@@ -195,47 +199,108 @@ def markdown(result: Dict) -> str:
                      f"= {sp['large_over_small']:.1f}x n={sp['n']}")
     lat = result.get("export_latency")
     if lat:
-        parts = [f"{k[:-3]} {v:.2f}" for k, v in lat.items() if k.endswith("_ms") and v is not None]
-        lines.append(f"Latency at n={lat['n']}, one thread (median ms per plan): " + ", ".join(parts))
+        for size, row in lat.get("by_n", {str(lat["n"]): lat}).items():
+            parts = [f"{k[:-3]} {v:.2f}" for k, v in row.items()
+                     if k.endswith("_ms") and not k.endswith("_cpu_ms") and v is not None]
+            parts += [f"{k[:-len('_over_eager_cpu')]} CPU time {v:.2f}x eager's" for k, v in row.items()
+                      if k.endswith("_over_eager_cpu")]
+            lines.append(f"Latency at n={size}, one thread (median ms per plan, formats alternating): "
+                         + ", ".join(parts))
+        if lat.get("aoti_compile_s") is not None:
+            lines.append(f"AOTInductor compile: {lat['aoti_compile_s']:.0f} s")
+        for k, v in lat.items():
+            if k.endswith("_error"):
+                lines.append(f"{k[:-6]}: not measured ({v})")
     return "\n".join(lines)
 
 
 
 
-def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: int = 30) -> Dict:
-    """Median milliseconds per plan at ``n`` pedestrians on one thread, on the
-    same scenes, for the eager planner (``plan``), its TorchScript export and
-    its ``torch.export`` program (``sigp_torch.export``).
+def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: int = 30,
+                   sizes: Tuple[int, ...] = (), aoti: bool = False) -> Dict:
+    """Median milliseconds per plan at ``n`` pedestrians (and at each of
+    ``sizes``) on one thread, on the same scenes, for the eager planner
+    (``plan``), its TorchScript export, its ``torch.export`` program
+    (``sigp_torch.export``, run by ``.module()``) and, with ``aoti``, its
+    AOTInductor package (``sigp_torch.export_aoti``; compiled here, its
+    compile time in ``aoti_compile_s``). The runners alternate scene by
+    scene and call by call, so that a change in the machine's load hits
+    every format alike.
 
     Returns ``{"n", "threads": 1, "scenes", "runs", "eager_ms", "scripted_ms",
-    "exported_ms"}``; a format that cannot be exported (e.g. ``torch.export``
-    with selection "sampled") gives ``None`` and its reason under ``"<name>_error"``.
+    "exported_ms"[, "aoti_ms"], "exported_nodes", "by_n": {str(size): {...}}}``
+    (the top-level times are those at ``n``); a format that cannot be
+    exported (e.g. ``torch.export`` with selection "sampled", or AOTInductor
+    without a C++ compiler) gives ``None`` and its reason under ``"<name>_error"``.
     """
     from .export import ExportError, export_program, export_torchscript
 
     cfg = planner.config
     old_threads = torch.get_num_threads()
     torch.set_num_threads(1)
+    result: Dict = {"n": n, "threads": 1, "scenes": scenes}
+    tmp = tempfile.mkdtemp(prefix="sigp_latency_")
     try:
-        scene_list = [random_scene(n, cfg.history, cfg.dt, seed=14_000 + s, dtype=cfg.torch_dtype)
-                      for s in range(scenes)]
-        runners = {"eager": lambda sc: planner.plan(*sc)}
-        result: Dict = {"n": n, "threads": 1, "scenes": scenes}
-        for name, build in (("scripted", export_torchscript), ("exported", lambda p: export_program(p).module())):
+        runners = {"eager": planner.plan}
+        program = None
+        for name in ("scripted", "exported", "aoti"):
+            if name == "aoti" and (not aoti or program is None):
+                continue
             try:
-                runners[name] = build(planner)
+                if name == "scripted":
+                    runners[name] = export_torchscript(planner)
+                elif name == "exported":
+                    program = export_program(planner)
+                    result["exported_nodes"] = sum(1 for nd in program.graph.nodes if nd.op == "call_function")
+                    runners[name] = program.module()
+                else:
+                    runners[name] = _aoti_runner(planner, result, tmp)
             except ExportError as err:
                 result[f"{name}_ms"] = None
                 result[f"{name}_error"] = str(err)
         reps = max(3, repeats // scenes)
-        with torch.no_grad():
-            for name, fn in runners.items():
-                call = (lambda sc, f=fn: f(*sc)) if name != "eager" else fn
-                ts: List[float] = []
+        by_n: Dict[str, Dict] = {}
+        for size in (n,) + tuple(s for s in sizes if s != n):
+            scene_list = [random_scene(size, cfg.history, cfg.dt, seed=14_000 + s + (100 * size if size != n else 0),
+                                       dtype=cfg.torch_dtype)
+                          for s in range(scenes)]
+            ts: Dict[str, List[float]] = {name: [] for name in runners}
+            cpu: Dict[str, List[float]] = {name: [] for name in runners}
+            with torch.no_grad():
                 for sc in scene_list:
-                    ts += _times(lambda: call(sc), reps, warmup=2)
-                result[f"{name}_ms"] = 1e3 * statistics.median(ts)
-                result["runs"] = len(ts)
+                    for _ in range(2):  # warm-up
+                        for fn in runners.values():
+                            fn(*sc)
+                    for _ in range(reps):
+                        for name, fn in runners.items():
+                            c0 = time.thread_time()
+                            t0 = time.perf_counter()
+                            fn(*sc)
+                            ts[name].append(time.perf_counter() - t0)
+                            cpu[name].append(time.thread_time() - c0)
+            # wall-clock medians, and the thread's CPU time (not counting the time other
+            # processes of a shared machine hold the core: steadier ratios under load)
+            row = {f"{name}_ms": 1e3 * statistics.median(v) for name, v in ts.items()}
+            row.update({f"{name}_cpu_ms": 1e3 * statistics.median(v) for name, v in cpu.items()})
+            for name in runners:
+                if name != "eager":
+                    row[f"{name}_over_eager"] = row[f"{name}_ms"] / row["eager_ms"]
+                    row[f"{name}_over_eager_cpu"] = row[f"{name}_cpu_ms"] / row["eager_cpu_ms"]
+            by_n[str(size)] = row
+            result["runs"] = reps * scenes
+        result.update(by_n[str(n)])
+        result["by_n"] = by_n
     finally:
         torch.set_num_threads(old_threads)
+        shutil.rmtree(tmp, ignore_errors=True)
     return result
+
+
+def _aoti_runner(planner: SIGPPlanner, result: Dict, tmp: str):
+    """The planner compiled by AOTInductor into ``tmp`` (its compile time in ``result``)."""
+    from .export_aoti import compile_package, load_package
+
+    t0 = time.perf_counter()
+    path = compile_package(planner, os.path.join(tmp, "planner_aoti.pt2"))
+    result["aoti_compile_s"] = time.perf_counter() - t0
+    return load_package(path)

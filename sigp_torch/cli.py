@@ -63,7 +63,7 @@ def cmd_benchmark(args) -> int:
     sizes = tuple(int(s) for s in args.sizes.split(","))
     log = (lambda msg: print(msg, file=sys.stderr, flush=True)) if not args.quiet else None
     result = run_benchmark(sizes=sizes, scenes=args.scenes, repeats=args.repeats, threads=args.threads,
-                           brute_force_limit=args.brute_force_limit, progress=log)
+                           brute_force_limit=args.brute_force_limit, progress=log, aoti=args.aoti)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -143,6 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--brute-force-limit", dest="brute_force_limit", type=float, default=5e6,
                    help="enumerate all joint bases when L*K^n is at most this")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    b.add_argument("--no-aoti", dest="aoti", action="store_false",
+                   help="skip the AOTInductor row of the export latency (its compile takes 1-2 min)")
     b.set_defaults(func=cmd_benchmark)
 
     t = sub.add_parser("train", help="fit the crowd model with Lightning (LightningCLI: fit/validate, --config)",

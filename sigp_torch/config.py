@@ -48,7 +48,7 @@ class RobotSideConfig:
     """The robot's part of ``SIGPConfig``: its body, limits, bases and the
     contact geometry. Fields: see ``SIGPConfig``."""
 
-    robot_history: int = 2
+    robot_history: int = 1
     robot_radius: float = 0.3
     ped_radius: float = 0.3
     safety_margin: float = 0.25
@@ -56,13 +56,16 @@ class RobotSideConfig:
     robot_speeds: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
     robot_laterals: Tuple[float, ...] = (-3.0, -2.5, -2.0, -1.6, -1.2, -0.8, -0.5, -0.2,
                                          0.2, 0.5, 0.8, 1.2, 1.6, 2.0, 2.5, 3.0)
-    robot_flex_scales: Tuple[float, ...] = (0.25,)
+    robot_flex_scales: Tuple[float, ...] = (0.1,)
     robot_goal_noise: float = 0.1
     robot_via_noise: float = 0.3
     robot_progress_weight: float = 6.0
+    robot_retime: int = 2
     evasive_moves: Tuple[Tuple[float, float, float], ...] = (
         (0.0, 0.0, 0.8), (-0.6, 0.0, 1.2), (0.0, 0.5, 0.8), (0.0, -0.5, 0.8), (0.0, 1.0, 1.2), (0.0, -1.0, 1.2),
         (-0.5, 0.8, 1.2), (-0.5, -0.8, 1.2))
+    escape_headings: int = 16
+    escape_speed: float = 1.0
 
     def __post_init__(self) -> None:
         _check_types(self)
@@ -79,6 +82,8 @@ class InferenceConfig:
     interaction_weight: float = 2.0
     safety_horizon: float = 1.6
     max_collision_prob: float = 0.05
+    risk_margin: float = -1.0
+    risk_velocity_std: float = 0.0
     risk_weights: str = "prior"
     selection: str = "star"
     num_samples: int = 500
@@ -114,7 +119,10 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
         horizon: ``T``, number of future steps.
         history: ``m``, number of past steps the planner reads (pedestrians).
         robot_history: past steps of its own the robot's prior is conditioned
-            on (1 = position only; more carries its velocity).
+            on (1 = position only, the default: the velocity is the holonomic
+            robot's command, so a basis starts at its own speed; 2 carries the
+            current velocity, and a basis from rest starts at about half its
+            speed). Acceleration limits are the robot profile's (``for_robot``).
         robot_radius, ped_radius: body radii (m).
         safety_margin: added to the robot-pedestrian contact distance (m).
         max_speed: robot speed limit (m/s).
@@ -125,7 +133,10 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             around the constant-velocity endpoint. The log-prior (default 0)
             is how much less likely than walking on the intention is a priori:
             it sets how much the planner expects people to make way.
-        ped_flex_scales, robot_flex_scales: flexibility scales ``alpha``.
+        ped_flex_scales, robot_flex_scales: flexibility scales ``alpha``
+            (the robot's 0.1, chosen at the tuning seed with ``robot_history``
+            1: a 1-sigma tube of 0.08 m at 1.6 s where 0.25 with the velocity
+            gave 0.11 m; 0.16, the same width, was no better).
         ped_goal_noise: std (m) of a pedestrian's goal pseudo-observation.
         robot_speeds: fractions of ``max_speed`` (> 0: no standing-still basis,
             which brings back the freezing robot, SIGP.md section 9).
@@ -134,6 +145,12 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             via-point pseudo-observations.
         robot_progress_weight: log-prior ``w * speed_fraction`` of each robot
             intention: how much the robot values progress (nats at full speed).
+        robot_retime: re-timing passes of the robot's bases (0: off, the
+            target reached at ``reach / speed`` whatever the detour): each
+            intention is timed for its route through its via-point, then
+            stretched so that its mean's step speeds, from the robot's
+            current velocity, stay within ``max_speed``
+            (``bases.retimed_robot_bases``).
 
     Inference:
         overlap: ``"pointwise"`` | ``"paper-joint"`` | ``"small-radius"``.
@@ -150,12 +167,32 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             (within ``contact_distance``) with anybody is at most
             ``max_collision_prob``; the argmax runs over the feasible bases.
         max_collision_prob: the constraint's bound, in ``(0, 1]``.
+        risk_margin: the margin (m) added to the two radii in the chance
+            constraint's contact distance (``< 0``: ``safety_margin``, the
+            soft terms' margin).
+        risk_velocity_std: std (m/s, per coordinate) of a person's velocity
+            error assumed by the chance constraint: ``(risk_velocity_std t)^2``
+            is added to every pedestrian basis's variance ``t`` s ahead (0: the
+            bases' own variance), so that the constraint's probabilities can
+            grow with time like prediction errors do.
         risk_weights: ``"prior"`` (each person's basis weights as observed:
             people cannot react within the window) | ``"conditional"`` (the
             weights conditioned on the robot basis, ``w Lambda^beta``).
         evasive_moves: fallback robot bases ``(forward m, left m, time s)``
             in the goal frame (brake, back off, sidestep); taken only when no
             regular basis is feasible, then the least risky basis of all.
+        escape_headings: number of straight-line escape bases added to the
+            fallbacks (0: none): the robot leaving its position now at
+            ``escape_speed * max_speed`` along ``escape_headings`` evenly
+            spaced headings (the first towards the goal), a velocity a
+            holonomic robot takes within one step; unlike the evasive moves
+            (GP means that carry its current velocity) they include running
+            away at full speed in any direction, which is what is left when
+            someone faster than the robot closes in from behind or the side.
+            Fallbacks like the evasive moves: taken only when no regular basis
+            is feasible. 16 is this project's measured default (README,
+            ``crowdnav_pp``).
+        escape_speed: their speed, a fraction of ``max_speed`` in ``(0, 1]``.
         selection: ``"star"`` | ``"full"`` | ``"sampled"``.
         num_samples: joint bases drawn by ``"sampled"``.
         max_enumeration: ``"full"`` enumerates exactly up to this many joint
@@ -197,6 +234,14 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             bad("risk_weights", f"must be one of {RISK_WEIGHTS}")
         if not all(len(e) == 3 and e[2] > 0 for e in self.evasive_moves):
             bad("evasive_moves", "must be (forward, left, time > 0) triples")
+        if self.escape_headings < 0:
+            bad("escape_headings", "must be >= 0")
+        if not 0.0 < self.escape_speed <= 1.0:
+            bad("escape_speed", "must be in (0, 1] (a fraction of max_speed)")
+        if self.robot_retime < 0:
+            bad("robot_retime", "must be >= 0 (passes; 0 turns re-timing off)")
+        if not self.risk_velocity_std >= 0:
+            bad("risk_velocity_std", "must be >= 0 (m/s)")
         if self.overlap not in OVERLAP_MODES:
             bad("overlap", f"must be one of {OVERLAP_MODES}")
         if self.pointwise_method not in POINTWISE_METHODS:
@@ -217,14 +262,20 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
 
     @property
     def num_fallback_bases(self) -> int:
-        """``E``: evasive robot bases (``evasive_moves`` x robot flexibility scales);
-        ``robot_basis`` indices ``L .. L + E - 1`` are these."""
-        return len(self.evasive_moves) * len(self.robot_flex_scales)
+        """``E``: fallback robot bases (``evasive_moves`` then ``escape_headings``, x robot
+        flexibility scales); ``robot_basis`` indices ``L .. L + E - 1`` are these."""
+        return (len(self.evasive_moves) + self.escape_headings) * len(self.robot_flex_scales)
 
     @property
     def contact_distance(self) -> float:
         """Robot-pedestrian contact distance used by the overlap (m)."""
         return self.robot_radius + self.ped_radius + self.safety_margin
+
+    @property
+    def risk_contact_distance(self) -> float:
+        """Robot-pedestrian contact distance of the chance constraint (m)."""
+        margin = self.safety_margin if self.risk_margin < 0 else self.risk_margin
+        return self.robot_radius + self.ped_radius + margin
 
     def part(self, name: str) -> Any:
         """One part of this config: ``"crowd"`` (``CrowdModelConfig``), ``"robot"``

@@ -22,8 +22,8 @@ from typing import NamedTuple, Optional, Tuple
 
 import torch
 
-from .bases import Bases, constant_velocity_estimate_hyper, evasive_bases_hyper, goal_frame, pedestrian_bases_hyper, \
-    robot_bases_hyper
+from .bases import Bases, constant_velocity_estimate_hyper, escape_bases_hyper, evasive_bases_hyper, goal_frame, \
+    pedestrian_bases_hyper, robot_bases_hyper
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, \
     sparse_pointwise
 from .numerics import eps, logsumexp_dim, safe_norm
@@ -58,7 +58,11 @@ class PlanSettings(NamedTuple):
     """The scalars of ``SIGPConfig`` the core reads (``settings_from_config``).
 
     ``safety_steps``: planner steps covered by the chance constraint (0: off);
-    ``traceable``: no Python branch on tensor values (for ``torch.export``).
+    ``traceable``: no Python branch on tensor values (for ``torch.export``);
+    ``risk_contact_distance``, ``risk_velocity_std``: the chance constraint's
+    contact distance and velocity error (``SIGPConfig``; when they equal
+    ``contact_distance`` and 0 its window comes with the overlap);
+    ``escape_headings``, ``escape_velocity`` (m/s): the straight-line fallbacks.
     """
 
     dt: float
@@ -70,6 +74,7 @@ class PlanSettings(NamedTuple):
     robot_goal_noise: float
     robot_via_noise: float
     robot_progress_weight: float
+    robot_retime: int
     contact_distance: float
     ped_contact_distance: float
     overlap: str
@@ -83,6 +88,10 @@ class PlanSettings(NamedTuple):
     max_collision_prob: float
     risk_weights: str
     traceable: bool
+    risk_contact_distance: float = 0.0
+    risk_velocity_std: float = 0.0
+    escape_headings: int = 0
+    escape_velocity: float = 1.0
 
 
 class CoreTerms(NamedTuple):
@@ -109,11 +118,14 @@ def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
     steps = int(round(float(cfg.safety_horizon) / float(cfg.dt) + 1e-9))
     return PlanSettings(float(cfg.dt), int(cfg.horizon), int(cfg.history), int(cfg.robot_history),
                         float(cfg.max_speed), float(cfg.ped_goal_noise), float(cfg.robot_goal_noise),
-                        float(cfg.robot_via_noise), float(cfg.robot_progress_weight), float(cfg.contact_distance),
+                        float(cfg.robot_via_noise), float(cfg.robot_progress_weight), int(cfg.robot_retime),
+                        float(cfg.contact_distance),
                         float(2.0 * cfg.ped_radius), str(cfg.overlap), str(cfg.pointwise_method),
                         int(cfg.overlap_substeps), float(cfg.interaction_weight), str(cfg.selection),
                         int(cfg.num_samples), int(cfg.seed), min(steps, int(cfg.horizon)),
-                        float(cfg.max_collision_prob), str(cfg.risk_weights), bool(traceable))
+                        float(cfg.max_collision_prob), str(cfg.risk_weights), bool(traceable),
+                        float(cfg.risk_contact_distance), float(cfg.risk_velocity_std), int(cfg.escape_headings),
+                        float(cfg.escape_speed) * float(cfg.max_speed))
 
 
 # ----------------------------------------------------------------- bases
@@ -146,14 +158,24 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     frame = goal_frame(rh, rg)  # shared by both kinds of bases
     robot = robot_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.max_speed, p.robot_speeds,
                               p.robot_laterals, s.robot_goal_noise, s.robot_via_noise, p.robot_flex,
-                              p.robot_log_flex_prior, s.robot_progress_weight, s.traceable, frame)
-    if not with_evasive or p.evasive.shape[0] == 0:
+                              p.robot_log_flex_prior, s.robot_progress_weight, s.traceable, frame, s.robot_retime)
+    if not with_evasive:
         return robot
-    ev = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise,
-                             p.robot_flex, p.robot_log_flex_prior, s.traceable, frame)
-    return Bases(torch.cat((robot.mean, ev.mean), -3), torch.cat((robot.cov, ev.cov), -3),
-                 torch.cat((robot.var, ev.var), -2), torch.cat((robot.log_w, ev.log_w), -1),
-                 torch.cat((robot.intent_loglik, ev.intent_loglik), -1))
+    if p.evasive.shape[0] > 0:
+        ev = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise,
+                                 p.robot_flex, p.robot_log_flex_prior, s.traceable, frame)
+        robot = _cat_bases(robot, ev)
+    if s.escape_headings > 0:
+        esc = escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings, s.escape_velocity,
+                                 s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior, s.traceable, frame)
+        robot = _cat_bases(robot, esc)
+    return robot
+
+
+def _cat_bases(a: Bases, b: Bases) -> Bases:
+    """Robot bases ``a (B, L, ...)`` then ``b (B, E, ...)``."""
+    return Bases(torch.cat((a.mean, b.mean), -3), torch.cat((a.cov, b.cov), -3), torch.cat((a.var, b.var), -2),
+                 torch.cat((a.log_w, b.log_w), -1), torch.cat((a.intent_loglik, b.intent_loglik), -1))
 
 
 # --------------------------------------------------------------- overlap
@@ -173,6 +195,31 @@ def _pointwise_sparse(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bas
                             s.contact_distance, s.pointwise_method, table, steps, window)
 
 
+def separate_risk(s: PlanSettings) -> bool:
+    """Whether the chance constraint's window needs its own pass (its contact
+    distance or pedestrian variance differ from the overlap's)."""
+    return s.risk_velocity_std > 0.0 or abs(s.risk_contact_distance - s.contact_distance) > 1e-12
+
+
+def risk_window(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
+                window: int) -> torch.Tensor:
+    """Per-step ``log(1 - P(contact))`` ``(B, L, n, K, H)`` of the first ``window``
+    refined steps for the chance constraint: contact within
+    ``risk_contact_distance``, each pedestrian basis's variance ``t`` s ahead
+    raised by ``(risk_velocity_std t)^2`` (refined step ``j`` is ``t = dt (1 + j / substeps)``)."""
+    r_mean, r_var = refine_steps(robot.mean, robot.var, s.overlap_substeps)
+    p_mean, p_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
+    if s.risk_velocity_std > 0.0:
+        j = torch.arange(p_var.shape[-1], dtype=p_var.dtype, device=p_var.device)
+        t = s.dt * (1.0 + j / s.overlap_substeps)  # shape: (T',)
+        p_var = p_var + (s.risk_velocity_std * t) ** 2
+    table: Optional[torch.Tensor] = None
+    if s.pointwise_method == "table":
+        table = p.table
+    return sparse_pointwise(r_mean, r_var, p_mean, p_var, valid, p.robot_flex.shape[0], p.ped_flex.shape[0],
+                            s.risk_contact_distance, s.pointwise_method, table, window, window)[1]
+
+
 def _pair_means(robot: Bases, peds: Bases) -> Tuple[torch.Tensor, torch.Tensor]:
     return robot.mean.unsqueeze(2).unsqueeze(2), peds.mean.unsqueeze(1)  # (B, L, 1, 1, T, 2), (B, 1, n, K, T, 2)
 
@@ -186,6 +233,9 @@ def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: B
     by the pointwise method, which the others do not have per step)."""
     h = 0 if risk_steps <= 0 else (risk_steps - 1) * s.overlap_substeps + 1
     if s.overlap == "pointwise":
+        if h > 0 and separate_risk(s):
+            lam = _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, 0)[0]
+            return lam, risk_window(p, s, robot, peds, valid, h)
         return _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, h)
     vmask = valid.unsqueeze(1).unsqueeze(-1).to(robot.mean.dtype)  # shape: (B, 1, n, 1)
     rm, pmn = _pair_means(robot, peds)
@@ -200,7 +250,9 @@ def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: B
         lam = log_noncollision_small_radius(gap, var, s.contact_distance).sum(-1)
     else:
         raise ValueError("unknown overlap mode '" + s.overlap + "'")
-    if h > 0:
+    if h > 0 and separate_risk(s):
+        contact = risk_window(p, s, robot, peds, valid, h)
+    elif h > 0:
         contact = _pointwise_sparse(p, s, robot, peds, valid, h, h)[1]
     else:
         contact = torch.zeros(list(lam.shape) + [0], dtype=lam.dtype, device=lam.device)

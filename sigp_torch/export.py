@@ -2,7 +2,7 @@
 
 ::
 
-    sigp export [--checkpoint PATH] --out planner.pt [--format torchscript|export]
+    sigp export [--checkpoint PATH] --out planner.pt [--format torchscript|export|aoti]
                 [--overlap ...] [--pointwise-method ...] [--selection ...] [--parity N]
     python -m sigp_torch.export --parity 1000      # parity check only (exit 1 on a mismatch)
 
@@ -22,7 +22,11 @@ Formats:
     0 to 4096). Limits (see ``ExportPlanner``): selection ``"star"`` only; the
     configuration, dtype and device are fixed; ``m >= history`` and
     ``m_r >= robot_history``; ``peds_mask`` required; no ``plan_batch``;
-    finiteness errors do not name the pedestrian/step.
+    finiteness errors do not name the pedestrian/step. The graph is optimised
+    by ``export_passes`` (exact: constants folded, no-ops removed).
+``aoti`` (``.pt2``)
+    the ``export`` program compiled by AOTInductor (``export_aoti``): loads with
+    ``torch._inductor.aoti_load_package(path)``; the ``export`` limits.
 
 Calling convention (float32 unless the planner's dtype is float64; other real
 dtypes are converted)::
@@ -78,14 +82,14 @@ from typing import List, Optional, Tuple
 import torch
 from torch import nn
 
-from . import core
+from . import core, export_passes
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
 from .robots import robot_command
 from .validate import _vals_str, check_tensors
 
-FORMATS = ("torchscript", "export")
+FORMATS = ("torchscript", "export", "aoti")
 #: Selection modes the exported module supports, per format.
-SUPPORTED_SELECTION = {"torchscript": ("star", "sampled"), "export": ("star",)}
+SUPPORTED_SELECTION = {"torchscript": ("star", "sampled"), "export": ("star",), "aoti": ("star",)}
 
 Out = Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
 
@@ -155,10 +159,13 @@ class _PlannerCore(nn.Module):
     def _settings(self) -> core.PlanSettings:
         return core.PlanSettings(self.dt, self.horizon, self.history, self.robot_history, self.max_speed,
                                  self.ped_goal_noise, self.robot_goal_noise, self.robot_via_noise,
-                                 self.robot_progress_weight, self.contact_distance, self.ped_contact_distance,
+                                 self.robot_progress_weight, self.robot_retime, self.contact_distance,
+                                 self.ped_contact_distance,
                                  self.overlap, self.pointwise_method, self.overlap_substeps,
                                  self.interaction_weight, self.selection, self.num_samples, self.seed,
-                                 self.safety_steps, self.max_collision_prob, self.risk_weights, self.traceable)
+                                 self.safety_steps, self.max_collision_prob, self.risk_weights, self.traceable,
+                                 self.risk_contact_distance, self.risk_velocity_std, self.escape_headings,
+                                 self.escape_velocity)
 
     def _plan(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> Out:
         """The core's plan of checked ``(B, ...)`` inputs."""
@@ -326,9 +333,10 @@ def _export_example(planner, n: int = 3) -> Tuple[torch.Tensor, ...]:
     return rh[-cfg.history:], rg, ph, pm
 
 
-def export_program(planner, max_peds: int = 4096):
+def export_program(planner, max_peds: int = 4096, optimise: bool = True):
     """``torch.export.export`` of the planner (``torch.export.ExportedProgram``),
-    ``n`` in ``[0, max_peds]`` dynamic."""
+    ``n`` in ``[0, max_peds]`` dynamic; ``optimise``: with the exact graph passes
+    of ``export_passes`` (constants folded, no-ops and duplicates removed)."""
     _check_planner(planner)
     cfg = planner.config
     module = ExportPlanner(planner).eval()
@@ -339,9 +347,10 @@ def export_program(planner, max_peds: int = 4096):
     dyn = {"robot_history": {0: m_r}, "robot_goal": None, "peds_history": {0: n, 1: m}, "peds_mask": {0: n, 1: m}}
     with torch.no_grad():
         try:
-            return torch.export.export(module, ex, dynamic_shapes=dyn, strict=False)
+            program = torch.export.export(module, ex, dynamic_shapes=dyn, strict=False)
         except Exception as err:  # noqa: BLE001 - re-raised with context
             raise ExportError(f"torch.export failed for this planner ({type(err).__name__}): {err}") from err
+        return export_passes.optimise(program) if optimise else program
 
 
 def save(planner, path: str, fmt: str = "torchscript") -> None:
@@ -350,16 +359,22 @@ def save(planner, path: str, fmt: str = "torchscript") -> None:
         torch.jit.save(export_torchscript(planner), path)
     elif fmt == "export":
         torch.export.save(export_program(planner), path)
+    elif fmt == "aoti":
+        from .export_aoti import compile_package
+
+        compile_package(planner, path)
     else:
         raise ExportError(f"unknown format {fmt!r} (valid: {', '.join(FORMATS)})")
 
 
 def load(path: str):
-    """Load an exported planner as a callable (either format)."""
+    """Load an exported planner as a callable (any format)."""
+    from .export_aoti import is_package, load_package
+
     try:
         return torch.jit.load(path)
-    except Exception:  # noqa: BLE001 - not TorchScript: try torch.export
-        return torch.export.load(path).module()
+    except Exception:  # noqa: BLE001 - not TorchScript: an AOTInductor package or torch.export
+        return load_package(path) if is_package(path) else torch.export.load(path).module()
 
 
 from .parity import parity, parity_scene  # noqa: E402,F401  (sigp export --parity; re-exported)
@@ -385,7 +400,7 @@ def _configure(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--robot", default=None, metavar="PROFILE",
                         help="robot profile: a shipped name (configs/robots: default, differential_drive, "
                              "large_omni) or a YAML file; default: the default robot")
-    parser.add_argument("--out", help="output file (.pt for torchscript, .pt2 for export)")
+    parser.add_argument("--out", help="output file (.pt for torchscript, .pt2 for export and aoti)")
     parser.add_argument("--format", choices=FORMATS, default="torchscript")
     parser.add_argument("--overlap", choices=OVERLAP_MODES, help="override the checkpoint's overlap mode")
     parser.add_argument("--pointwise-method", dest="pointwise_method", choices=POINTWISE_METHODS)
@@ -437,7 +452,7 @@ def cmd_export(args) -> int:
             module = load(path)
             log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
             res = parity(planner, module, args.parity, seed=args.seed, max_n=args.max_peds,
-                         fixed_history=args.format == "export", progress=log)
+                         fixed_history=args.format != "torchscript", progress=log)
     except ExportError as err:
         raise ValueError(str(err)) from None
     finally:

@@ -39,19 +39,19 @@ def cholesky_jitter(matrix: torch.Tensor, traceable: bool = False) -> torch.Tens
     times the matrix's mean diagonal (at least 1), raised tenfold up to three
     times, each matrix taking the first attempt that factorises it; if one
     never does, a ``ValueError``. ``traceable=True`` (for ``torch.export``,
-    which cannot branch on tensor values in Python) runs the retries under
-    ``torch.cond`` (all of them, without Python branches, inside TorchScript)
-    and gives the same per-matrix result; a matrix that never factorises then
-    gives NaN, which the exported module's output check reports.
+    which cannot branch on tensor values in Python) factorises every attempt
+    in one batched call (``_stacked_factor``; inside TorchScript the attempts
+    one after the other) and gives the same per-matrix result; a matrix that
+    never factorises then gives NaN, which the exported module's output
+    check reports.
     """
     first = 0 if matrix.dtype == torch.float64 else 1  # float64: no jitter where the matrix is PD
+    if traceable:
+        if not torch.jit.is_scripting():
+            return _stacked_factor(matrix, first)
     chol, info = torch.linalg.cholesky_ex(_jittered(matrix, first))
     ok = info == 0  # shape: (...)
     if traceable:
-        if not torch.jit.is_scripting():
-            # torch.export: the retries only when some matrix needs them (torch.cond, no Python branch;
-            # measured cheaper in the exported program than factorising every attempt at once)
-            return torch.cond(ok.all(), _first_factor, _retried_factor, (matrix, chol, ok))
         return _retried_factor(matrix, chol, ok)
     all_ok = bool(ok.all())
     for attempt in range(first + 1, 5):
@@ -79,8 +79,28 @@ def _retry(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor, attempt: 
     return torch.where(take[..., None, None], c2, chol), ok | take
 
 
-def _first_factor(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor) -> torch.Tensor:
-    return chol.clone()
+def _stacked_factor(matrix: torch.Tensor, first: int) -> torch.Tensor:
+    """Attempts ``first..4`` of every matrix factorised by one ``cholesky_ex``
+    call on ``(..., A, C, C)``, each matrix taking its first success (the
+    matrices are factorised one by one, so each attempt's factor is the one
+    ``_retry`` computes: ``scale * (jitter * eye)`` has the entries of
+    ``(jitter * scale) * eye``); NaN where none succeeds. For ``torch.export``:
+    about 20 graph nodes and no ``torch.cond`` (a higher-order operator that
+    costs the exported program about 0.1 ms per call in Python dispatch), for
+    A - 1 more small factorisations.
+    """
+    size = matrix.shape[-1]
+    scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
+    rel = torch.tensor([_attempt_jitter(jitter(matrix.dtype), a) for a in range(first, 5)], dtype=matrix.dtype,
+                       device=matrix.device)  # shape: (A,)
+    rel_eye = rel.view(-1, 1, 1) * torch.eye(size, dtype=matrix.dtype, device=matrix.device)  # (A, C, C)
+    tries = matrix.unsqueeze(-3) + scale.unsqueeze(-1).unsqueeze(-1).unsqueeze(-1) * rel_eye  # (..., A, C, C)
+    chol, info = torch.linalg.cholesky_ex(tries)
+    ok = info == 0  # shape: (..., A)
+    pick = ok.to(torch.uint8).argmax(-1, keepdim=True)  # the first success (argmax: the first maximum)
+    index = pick.unsqueeze(-1).unsqueeze(-1).expand(list(pick.shape) + [size, size])  # shape: (..., 1, C, C)
+    best = torch.gather(chol, -3, index).squeeze(-3)
+    return torch.where(ok.any(-1).unsqueeze(-1).unsqueeze(-1), best, torch.full_like(best, float("nan")))
 
 
 def _retried_factor(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor) -> torch.Tensor:

@@ -226,7 +226,7 @@ def test_window_log_free_equals_the_dense_formula(weights):
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_traceable_cholesky_takes_each_matrix_first_success(dtype):
-    """``cholesky_jitter(traceable=True)`` (the retries under ``torch.cond``, for
+    """``cholesky_jitter(traceable=True)`` (every attempt in one batched call, for
     torch.export) equals the eager schedule matrix by matrix; NaN where none succeeds."""
     from sigp_torch.numerics import cholesky_jitter
 

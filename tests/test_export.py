@@ -85,6 +85,7 @@ def test_scripted_parity_random_scenes(planner, scripted):
     ({"selection": "sampled", "num_samples": 64}, 8, 20),
     ({"dtype": "float64"}, 6, 20),
     ({"overlap_substeps": 3, "interaction_weight": 1.0}, 6, 20),
+    ({"escape_headings": 16, "risk_velocity_std": 0.15, "risk_margin": 0.15}, 6, 20),
 ])
 def test_scripted_parity_modes(planner, changes, scenes, max_n):
     p = planner.replace(**changes)

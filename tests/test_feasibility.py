@@ -130,7 +130,7 @@ def test_star_argmax_over_the_feasible_set_equals_enumeration(offset):
         safety = brute_force_safety(terms, cfg.contact_distance, planner.settings().safety_steps)
         least = [l for l in range(len(risk)) if risk[l] <= risk.min() + 1e-3]
         best_safety = max(safety[l] for l in least)
-        cands = [l for l in least if safety[l] >= best_safety - 1e-5]
+        cands = [l for l in least if safety[l] >= best_safety - 1e-6]  # allowed_bases: ties within 1e-6 nats
     joint = [(alpha(l, ks), l) for l in cands for ks in itertools.product(range(lw_p.shape[1]), repeat=2)]
     best, best_l = max(joint)
     assert float(out.score) == pytest.approx(best, abs=1e-9)

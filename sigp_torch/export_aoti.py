@@ -1,0 +1,76 @@
+"""AOTInductor packages of the planner (``sigp export --format aoti``).
+
+::
+
+    sigp export --format aoti --out planner_aoti.pt2 [--parity N]
+
+The ``torch.export`` program of ``export.export_program`` (optimised by
+``export_passes``) compiled ahead of time by AOTInductor into a ``.pt2``
+package: generated C++ (elementwise chains fused into loops, the rest ATen
+calls) built into a shared library by the system's C++ compiler (``g++``;
+about 1-2 minutes on two cores). It runs without Python per operation, so a
+plan costs less than in any other format (``sigp benchmark``'s
+``export_latency``). Load it without ``sigp_torch``::
+
+    runner = torch._inductor.aoti_load_package("planner_aoti.pt2")
+    velocity, robot_mean, robot_basis, ped_bases, score, feasible, risk = runner(
+        robot_history, robot_goal, peds_history, peds_mask)
+
+(the calling convention and limits of the ``export`` format: star selection,
+``m >= history``, ``m_r >= robot_history``, a required ``peds_mask``, the
+dtype and configuration fixed, ``n`` dynamic up to ``max_peds``; from C++,
+``torch::inductor::AOTIModelPackageLoader``). The kernels are generated for
+the thread count at compile time (``sigp export`` compiles on one thread).
+
+Values: fused loops round differently from the eager kernels in the last
+bits (the same bases; velocity, mean, score and risk within the parity
+tolerance 1e-5 relative, measured within 3e-6 in float32), so the parity
+check of this format compares within that tolerance, not bit for bit.
+"""
+import os
+import shutil
+import zipfile
+from typing import Optional
+
+import torch
+
+
+def compiler_missing() -> Optional[str]:
+    """Why AOTInductor cannot build here (no C++ compiler on PATH), or None."""
+    cxx = os.environ.get("CXX")
+    if cxx and shutil.which(cxx):
+        return None
+    if any(shutil.which(c) for c in ("g++", "c++", "clang++")):
+        return None
+    return "AOTInductor needs a C++ compiler (g++, c++ or clang++ on PATH, or $CXX); none was found"
+
+
+def compile_package(planner, path: str, max_peds: int = 4096) -> str:
+    """Compile ``planner`` into the AOTInductor package ``path`` (returned)."""
+    from .export import ExportError, export_program
+
+    if planner.config.selection != "star":
+        raise ExportError(f"selection '{planner.config.selection}' cannot be exported with --format aoti "
+                          f"(supported: star); re-export with --selection star")
+    missing = compiler_missing()
+    if missing is not None:
+        raise ExportError(missing)
+    program = export_program(planner, max_peds=max_peds)
+    try:
+        return torch._inductor.aoti_compile_and_package(program, package_path=path)
+    except Exception as err:  # noqa: BLE001 - re-raised with context
+        raise ExportError(f"AOTInductor failed to compile the planner ({type(err).__name__}): {err}") from err
+
+
+def is_package(path: str) -> bool:
+    """Whether ``path`` is an AOTInductor package (a zip holding compiled model data)."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return any("/data/aotinductor/" in name for name in z.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def load_package(path: str):
+    """The callable of an AOTInductor package (``torch._inductor.aoti_load_package``)."""
+    return torch._inductor.aoti_load_package(path)

@@ -1,0 +1,237 @@
+"""Graph passes that make the ``torch.export`` program cheaper to run, every value unchanged.
+
+``torch.export.load(path).module()`` runs the program's graph node by node in
+Python, each node an ``OpOverload`` call that costs about 1 us more than the
+same call in eager mode, and each ``torch.cond`` (the traceable Cholesky's
+retries, before ``numerics._stacked_factor``) about 0.1 ms of Python
+dispatch; so the program ran about 1.4x slower than the eager planner
+although it ran fewer operators (1,046 against eager's 1,085 at n = 14).
+These passes (``optimise``, applied by ``export.export_program``) remove
+the nodes whose result is known at export (1,102 nodes to 830):
+
+``fold_constants``
+    Nodes that read only the program's buffers (the trained parameters) and
+    literals, never an input (the kernel matrices over the fixed history and
+    horizon times and their Cholesky factors, the flexibility expansions,
+    ``arange``/``eye``/``zeros`` of static sizes, ...), are evaluated once,
+    at export, by the same ATen kernels, and each value the rest of the
+    graph reads becomes a constant tensor of the program when it is
+    contiguous (a non-contiguous one, e.g. an ``expand`` or a transposed
+    factor, stays in the graph, computed from the folded tensors it reads),
+    so every remaining node sees the values and strides it saw before (up to
+    the strides of size-1 dimensions, which no kernel reads); nothing random
+    or side-effecting is folded. The
+    parameters are thereby baked in: the buffers stay in the program (to be
+    read), but writing one of the loaded module's buffers no longer changes
+    every value derived from it; re-export instead.
+``drop_noops``
+    ``_assert_tensor_metadata`` (a dtype/device check of an intermediate
+    that the program's input checks already imply), ``alias`` and ``to``
+    to the dtype a tensor already has (both return their input).
+``drop_nonzero_bounds``
+    the runtime assertions ``0 <= u <= N`` on the row count of a ``nonzero``
+    (true by construction under the program's input constraints).
+``merge_duplicates``
+    a pure node repeated with the same arguments is computed once.
+
+All are exact: ``tests/test_export_passes.py`` checks the optimised program
+bit-for-bit against the unoptimised one and against ``SIGPPlanner.plan``.
+"""
+import operator
+from typing import Dict, List, Set
+
+import torch
+from torch.export import ExportedProgram
+from torch.export.graph_signature import ExportGraphSignature, InputKind, InputSpec, TensorArgument
+from torch.fx import Node
+
+_aten = torch.ops.aten
+
+
+def _pure_graph(gm: torch.fx.GraphModule) -> bool:
+    return all(n.op in ("placeholder", "output", "get_attr") or _pure(n) for n in gm.graph.nodes)
+
+
+def _pure(node: Node) -> bool:
+    """A node whose value depends only on its arguments (foldable when they are known)."""
+    if node.op != "call_function":
+        return False
+    t = node.target
+    if t is operator.getitem:
+        return True
+    if t is torch.ops.higher_order.cond:
+        gm = node.graph.owning_module
+        return all(isinstance(a, Node) and a.op == "get_attr" and _pure_graph(getattr(gm, a.target))
+                   for a in node.args[1:3])
+    if not isinstance(t, torch._ops.OpOverload) or t.namespace != "aten":
+        return False
+    if t is _aten.detach_.default:  # ``torch.tensor(...)`` traces as lift_fresh_copy + detach_ of the copy
+        return True
+    if t._schema.is_mutable or torch.Tag.nondeterministic_seeded in t.tags:
+        return False
+    if "empty" in t._schema.name:  # uninitialised memory: not a value
+        return False
+    return not node.is_impure()
+
+
+def _rebuild(ep: ExportedProgram, specs: List[InputSpec], constants: Dict) -> ExportedProgram:
+    gm = ep.graph_module
+    gm.graph.lint()
+    gm.recompile()
+    sig = ExportGraphSignature(input_specs=specs, output_specs=list(ep.graph_signature.output_specs))
+    return ExportedProgram(root=gm, graph=gm.graph, graph_signature=sig, state_dict=ep.state_dict,
+                           range_constraints=ep.range_constraints, module_call_graph=ep.module_call_graph,
+                           example_inputs=ep.example_inputs, constants=constants, verifiers=ep.verifiers)
+
+
+def fold_constants(ep: ExportedProgram) -> ExportedProgram:
+    """``ep`` with its input-independent nodes evaluated (see the module doc).
+    Rewrites ``ep``'s graph in place: use only the returned program."""
+    gm = ep.graph_module
+    graph = gm.graph
+    specs = list(ep.graph_signature.input_specs)
+    placeholders = [n for n in graph.nodes if n.op == "placeholder"]
+    values: Dict[Node, object] = {}
+    for spec, node in zip(specs, placeholders):
+        if spec.kind in (InputKind.PARAMETER, InputKind.BUFFER):
+            values[node] = ep.state_dict[spec.target] if spec.target in ep.state_dict else ep.constants[spec.target]
+        elif spec.kind == InputKind.CONSTANT_TENSOR:
+            values[node] = ep.constants[spec.target]
+    for node in graph.nodes:
+        if node.op == "get_attr":
+            values[node] = getattr(gm, node.target)
+        elif _pure(node) and all(i in values for i in node.all_input_nodes):
+            args = torch.fx.node.map_arg(node.args, lambda a: values[a])
+            kwargs = torch.fx.node.map_arg(node.kwargs, lambda a: values[a])
+            with torch.no_grad():
+                values[node] = node.target(*args, **kwargs)
+    computed = {n for n in values if n.op == "call_function"}
+    # the folded nodes the rest of the graph reads; non-contiguous values, tuples, non-tensors
+    # and outputs among them stay in the graph and pass the need on to their inputs
+    need: List[Node] = [i for n in graph.nodes if n not in values for i in n.all_input_nodes if i in computed]
+    keep: Set[Node] = set()
+    fold: Set[Node] = set()
+    while need:
+        n = need.pop()
+        if n in keep or n in fold:
+            continue
+        v = values[n]
+        if isinstance(v, torch.Tensor) and v.is_contiguous() and not any(u.op == "output" for u in n.users):
+            fold.add(n)
+        else:
+            keep.add(n)
+            need += [i for i in n.all_input_nodes if i in computed]
+    first_input = next(n for s, n in zip(specs, placeholders) if s.kind == InputKind.USER_INPUT)
+    at = specs.index(next(s for s in specs if s.kind == InputKind.USER_INPUT))
+    constants = dict(ep.constants)
+    new_specs = []
+    for i, n in enumerate(sorted(fold, key=lambda x: list(graph.nodes).index(x))):
+        name = f"folded_{i}"
+        with graph.inserting_before(first_input):
+            ph = graph.placeholder(name)
+        ph.meta.update(n.meta)
+        n.replace_all_uses_with(ph)
+        constants[name] = values[n].detach().clone()
+        new_specs.append(InputSpec(kind=InputKind.CONSTANT_TENSOR, arg=TensorArgument(name=ph.name), target=name))
+    for n in reversed(list(graph.nodes)):
+        if (n in computed or n.op == "get_attr") and not n.users:
+            target = n.target if n.op == "get_attr" else None
+            graph.erase_node(n)
+            if target is not None and not any(m.op == "get_attr" and m.target == target for m in graph.nodes):
+                delattr(gm, target)
+    return _rebuild(ep, specs[:at] + new_specs + specs[at:], constants)
+
+
+def drop_noops(ep: ExportedProgram) -> ExportedProgram:
+    """``ep`` without nodes that return their input or only check metadata
+    (see the module doc). Rewrites ``ep``'s graph in place."""
+    graph = ep.graph_module.graph
+    for n in list(graph.nodes):
+        if n.op != "call_function":
+            continue
+        if n.target is _aten._assert_tensor_metadata.default and not n.users:
+            graph.erase_node(n)
+            continue
+        src = n.args[0] if n.args else None
+        if not isinstance(src, Node) or any(u.op == "output" for u in n.users):
+            continue
+        same = n.target is _aten.alias.default
+        if n.target is _aten.to.dtype and len(n.args) == 2 and not n.kwargs:
+            same = isinstance(src.meta.get("val"), torch.Tensor) and src.meta["val"].dtype == n.args[1]
+        if same:
+            n.replace_all_uses_with(src)
+            graph.erase_node(n)
+    return _rebuild(ep, list(ep.graph_signature.input_specs), dict(ep.constants))
+
+
+def _key(node: Node):
+    def norm(a):
+        if isinstance(a, Node):
+            return ("node", a.name)
+        if isinstance(a, (list, tuple)):
+            return (type(a).__name__,) + tuple(norm(x) for x in a)
+        if isinstance(a, dict):
+            return ("dict",) + tuple(sorted((k, norm(v)) for k, v in a.items()))
+        return (type(a).__name__, repr(a))
+    return node.target, norm(node.args), norm(node.kwargs)
+
+
+def merge_duplicates(ep: ExportedProgram) -> ExportedProgram:
+    """``ep`` with each repeated pure node (the same operator on the same
+    arguments, e.g. one ``unsqueeze`` written twice) computed once. Only in a
+    graph without in-place operations (where two equal views are the same
+    value). Rewrites ``ep``'s graph in place."""
+    graph = ep.graph_module.graph
+    mutating = [n for n in graph.nodes if n.op == "call_function" and isinstance(n.target, torch._ops.OpOverload)
+                and n.target._schema.is_mutable]
+    if mutating:
+        return ep
+    seen: Dict = {}
+    for n in list(graph.nodes):
+        if not _pure(n) or n.target is torch.ops.higher_order.cond:
+            continue
+        key = _key(n)
+        if key in seen:
+            n.replace_all_uses_with(seen[key])
+            graph.erase_node(n)
+        else:
+            seen[key] = n
+    return _rebuild(ep, list(ep.graph_signature.input_specs), dict(ep.constants))
+
+
+def _nonzero_count(node) -> bool:
+    return (isinstance(node, Node) and node.target is _aten.sym_size.int and node.args[1] == 0
+            and isinstance(node.args[0], Node) and node.args[0].target is _aten.nonzero.default)
+
+
+def drop_nonzero_bounds(ep: ExportedProgram) -> ExportedProgram:
+    """``ep`` without the runtime assertions ``0 <= u <= N`` on the number of
+    rows ``u`` of a ``nonzero`` (torch.export bounds each data-dependent size;
+    ``N`` is its input's largest element count under the input constraints,
+    which the program's input checks enforce, so they cannot fail). Rewrites
+    ``ep``'s graph in place."""
+    graph = ep.graph_module.graph
+    for n in list(graph.nodes):
+        if n.op != "call_function" or n.target is not _aten._assert_scalar.default:
+            continue
+        cmp = n.args[0]
+        if (isinstance(cmp, Node) and cmp.op == "call_function" and cmp.target in (operator.ge, operator.le)
+                and _nonzero_count(cmp.args[0]) and isinstance(cmp.args[1], int)
+                and (cmp.target is operator.le or cmp.args[1] <= 0)):
+            graph.erase_node(n)
+            if not cmp.users:
+                graph.erase_node(cmp)
+    for n in list(graph.nodes):  # the sizes nothing reads any more
+        if _nonzero_count(n) and not n.users:
+            graph.erase_node(n)
+    return _rebuild(ep, list(ep.graph_signature.input_specs), dict(ep.constants))
+
+
+def optimise(ep: ExportedProgram) -> ExportedProgram:
+    """Every pass of this module; values unchanged."""
+    return merge_duplicates(fold_constants(drop_nonzero_bounds(drop_noops(ep))))
+
+
+def node_count(ep: ExportedProgram) -> int:
+    """Operator calls the program's graph runs (its ``call_function`` nodes, branches excluded)."""
+    return sum(1 for n in ep.graph.nodes if n.op == "call_function")
