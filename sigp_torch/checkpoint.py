@@ -41,6 +41,19 @@ PathLike = Union[str, "os.PathLike[str]"]
 #: robot and the planner's own settings.
 CROWD_FIELDS = tuple(f.name for f in dataclasses.fields(CrowdModelConfig))
 
+#: Config fields added after checkpoints were first written, with the value that
+#: reproduces a checkpoint written before them (its config does not name them):
+#: such a model was fitted and measured without re-timed robot bases or escapes.
+LEGACY_CONFIG_VALUES = {"robot_retime": 0, "escape_headings": 0}
+
+
+def stored_config(config: Dict[str, Any], **config_changes: Any) -> SIGPConfig:
+    """The ``SIGPConfig`` of a checkpoint's ``config`` dict: a field it does not name
+    takes ``LEGACY_CONFIG_VALUES``' value if listed there (else the default), then
+    ``config_changes`` apply."""
+    legacy = {k: v for k, v in LEGACY_CONFIG_VALUES.items() if k not in config}
+    return SIGPConfig.from_dict({**legacy, **config, **config_changes})
+
 
 def default_checkpoint_path() -> Path:
     """The shipped default checkpoint.
@@ -230,7 +243,7 @@ def validate_checkpoint(data: Any, source: str = "checkpoint") -> SIGPConfig:
     if "meta" in data and not isinstance(data["meta"], dict):
         raise ValueError(f"{source}: 'meta' must be a mapping")
     try:
-        cfg = SIGPConfig.from_dict(data["config"])
+        cfg = stored_config(data["config"])
     except (ValueError, TypeError) as err:
         raise ValueError(f"{source}: bad config: {err}") from None
     expected = _expected_shapes(cfg, data["proposer"], source)
@@ -264,7 +277,7 @@ def planner_from_dict(data: Dict[str, Any], **config_changes: Any) -> SIGPPlanne
     """Rebuild a planner from a checkpoint ``dict``; ``config_changes`` replace config fields.
     A parameter the changed config no longer fits is an error naming it (never dropped)."""
     data = upgrade_checkpoint(data)
-    cfg = SIGPConfig.from_dict({**data["config"], **config_changes})
+    cfg = stored_config(data["config"], **config_changes)
     planner = SIGPPlanner(cfg, proposer=build_proposer(data["proposer"], cfg))
     state = data["state_dict"]
     own = planner.state_dict()
@@ -312,7 +325,7 @@ def load_crowd_model(path: Optional[PathLike] = None, config: Optional[SIGPConfi
     ``path=None``: the shipped default checkpoint.
     """
     data = read_checkpoint(path)
-    stored = SIGPConfig.from_dict(data["config"])
+    stored = stored_config(data["config"])
     base = config if config is not None else SIGPConfig()
     cfg = dataclasses.replace(base.with_part(stored.part("crowd")), **config_changes)
     planner = SIGPPlanner(cfg, proposer=build_proposer(data["proposer"], cfg))

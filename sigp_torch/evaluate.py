@@ -117,9 +117,9 @@ def with_dummy_slot(positions: torch.Tensor, mask: torch.Tensor, agent_mask: tor
 def untrained_planner(config: SIGPConfig) -> SIGPPlanner:
     """The untrained heuristic sIGP on ``config``'s geometry: default kernels and
     flexibility scales, a fan of 20 goals (``learn.fan_intents``)."""
-    d = SIGPConfig()
+    d = SIGPConfig()  # the ego keeps a robot flexibility of 0.25 (the navigation default it had before 0.1)
     cfg = dataclasses.replace(config, ped_intents=fan_intents(), ped_flex_scales=d.ped_flex_scales,
-                              robot_flex_scales=d.robot_flex_scales)
+                              robot_flex_scales=(0.25,))
     return SIGPPlanner(cfg).eval()
 
 

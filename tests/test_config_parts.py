@@ -90,3 +90,19 @@ def test_load_crowd_model_changes_nothing_outside_the_crowd_submodule():
     stored = read_checkpoint(None)["state_dict"]
     for k, v in planner.crowd.state_dict().items():
         assert torch.equal(v.to(stored["crowd." + k].dtype), stored["crowd." + k]), k
+
+
+def test_a_checkpoint_config_without_the_newer_fields_loads_as_it_was_fitted(tmp_path):
+    from sigp_torch.checkpoint import LEGACY_CONFIG_VALUES, stored_config
+
+    data = read_checkpoint(None)
+    assert "robot_retime" not in data["config"]  # written before re-timing existed
+    old = load_planner(None)
+    assert old.config.robot_retime == 0 and old.config.escape_headings == 0
+    assert SIGPConfig().robot_retime == 2 and SIGPConfig().escape_headings == 16
+    assert set(LEGACY_CONFIG_VALUES) <= {f.name for f in dataclasses.fields(SIGPConfig)}
+    # a config that names them keeps them; a crowd-only load takes the robot side from its own config
+    assert stored_config({**data["config"], "robot_retime": 1}).robot_retime == 1
+    assert load_crowd_model(None).config.robot_retime == 2
+    again = read_checkpoint(save_planner(old, tmp_path / "again.pt"))
+    assert again["config"]["robot_retime"] == 0 and again["config"]["escape_headings"] == 0

@@ -130,3 +130,26 @@ def test_anchor_warmup_needs_an_anchored_proposer():
         SIGPTrainingModule(SIGPPlanner(), anchor_warmup_steps=10)
     with pytest.raises(ValueError, match="anchor_warmup_steps"):
         SIGPTrainingModule(SIGPPlanner(), anchor_warmup_steps=-1)
+
+
+def test_fixed_parameters_are_not_optimised():
+    from sigp_torch import SIGPPlanner
+    from training.module import SIGPTrainingModule
+
+    module = SIGPTrainingModule(SIGPPlanner(), fixed_parameters=["crowd.kernel.raw_noise_scale"])
+    frozen = {n for n, p in module.planner.named_parameters() if not p.requires_grad}
+    assert frozen == {"crowd.kernel.raw_noise_scale"}
+    with pytest.raises(ValueError, match="no planner parameter named nope"):
+        SIGPTrainingModule(SIGPPlanner(), fixed_parameters=["nope"])
+
+
+def test_fixed_noise_config_holds_the_heuristic_noise(tmp_path):
+    from training.cli import main
+
+    export = tmp_path / "t.pt"
+    args = ["--config", str(TINY), "--config", str(CONFIGS / "fixed_noise.yaml"), *_overrides(tmp_path, export)]
+    fresh = _cli(args).model.planner
+    main(args=["fit", *args, "--trainer.max_epochs=1"])
+    trained = load_planner(export)
+    assert float(trained.ped_kernel.noise_var()) == pytest.approx(float(fresh.ped_kernel.noise_var()), abs=1e-12)
+    assert float(trained.ped_kernel.acceleration()) != pytest.approx(float(fresh.ped_kernel.acceleration()), abs=1e-9)

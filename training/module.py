@@ -1,7 +1,7 @@
 """LightningModule that fits a ``SIGPPlanner``'s learnable parts to recorded crowds."""
 import math
 import time
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Sequence
 
 import lightning.pytorch as pl
 import torch
@@ -49,6 +49,9 @@ class SIGPTrainingModule(pl.LightningModule):
             progress is then the larger of the step fraction and the elapsed
             time fraction, so the learning rate has decayed when the budget
             ends (pair it with the trainer's ``max_time``). None: steps only.
+        fixed_parameters: names of planner parameters (``named_parameters``,
+            e.g. ``crowd.kernel.raw_noise_scale``) held at their initial values:
+            not optimised (``requires_grad`` off). An unknown name is a ``ValueError``.
     """
 
     def __init__(self, planner: SIGPPlanner, lr: float = 1e-2, proposer_lr: Optional[float] = 2e-3,
@@ -57,9 +60,16 @@ class SIGPTrainingModule(pl.LightningModule):
                  export_path: Optional[str] = None, num_threads: Optional[int] = 2,
                  time_budget_s: Optional[float] = None, selection_weight: float = 0.0,
                  selection_temperature: float = 1.0, anchor_weight: float = 0.0,
-                 anchor_warmup_steps: int = 0, detach_anchor: bool = False) -> None:
+                 anchor_warmup_steps: int = 0, detach_anchor: bool = False,
+                 fixed_parameters: Sequence[str] = ()) -> None:
         super().__init__()
         self.save_hyperparameters(ignore=["planner"])
+        named = dict(planner.named_parameters())
+        unknown = sorted(set(fixed_parameters) - set(named))
+        if unknown:
+            raise ValueError(f"fixed_parameters: no planner parameter named {', '.join(unknown)}")
+        for name in fixed_parameters:
+            named[name].requires_grad_(False)
         if anchor_warmup_steps < 0:
             raise ValueError(f"anchor_warmup_steps must be >= 0, got {anchor_warmup_steps}")
         if anchor_warmup_steps > 0 and not hasattr(planner.proposer, "anchor_index"):

@@ -33,6 +33,10 @@ model:
         robot_speeds: [0.25, 0.5, 0.75, 1.0]
         robot_laterals: [-0.6, 0.0, 0.6]
         robot_flex_scales: [0.25, 1.0]
+        # the ego is a pedestrian: its bases carry its velocity and follow its timing
+        # as recorded (the navigation robot's defaults are robot_history 1, robot_retime 2)
+        robot_history: 2
+        robot_retime: 0
         ped_flex_scales: [0.5, 2.0]
       proposer:
         class_path: sigp_torch.learn.LearnedProposer
