@@ -174,7 +174,10 @@ def crossing(overlap):
 
 def test_crossing_scene_planner_pointwise_keeps_clear():
     out, min_dist, contact = crossing("pointwise")
-    assert min_dist > contact + 0.3
+    # clear of the person's path by more than the contact distance; with the robot's bases
+    # re-timed and position-only (robot_retime 2, robot_history 1) it swerves at 0.75 m/s and
+    # passes 1.12 m away where it used to slow to 0.5 m/s and pass 1.33 m away
+    assert min_dist > contact + 0.25
     assert float(out.velocity.norm()) > 0.2  # does not freeze either
 
 

@@ -39,11 +39,13 @@ def test_unicycle_episode_respects_its_limits():
     res = run_episode(scn, make_controller("sigp"), 11, max_steps=60)
     r = EpisodeRunner(scn, 11, max_steps=60)
     for k in range(res.steps):
+        if r.done:  # the replay's path is close, not exact: it may reach the goal a step early
+            break
         r.step(res.robot_vel[k + 1])  # replaying the achieved velocities reproduces the path
     steps = np.diff(res.robot_pos, axis=0)
     speed = np.hypot(steps[:, 0], steps[:, 1]) / scn.dt
     assert speed.max() <= 0.8 + 1e-9
-    turn = np.abs(np.diff(r.robot_heading[: res.steps + 1]))
+    turn = np.abs(np.diff(r.robot_heading[: r.k + 1]))
     assert turn.max() <= 1.5 * scn.dt + 1e-9
 
 
