@@ -11,23 +11,11 @@ import pytest
 import torch
 from scipy.stats import ncx2
 
-from sigp_torch import SIGPConfig, SIGPPlanner
+from sigp_torch import SIGPPlanner
 from sigp_torch import core
 from sigp_torch.validate import check_scene
 
-DT = 0.4
-
-
-def line(start, vel, m=8, dt=DT):
-    t = (torch.arange(m, dtype=torch.float64) - (m - 1)) * dt
-    return torch.tensor(start, dtype=torch.float64) + t[:, None] * torch.tensor(vel, dtype=torch.float64)
-
-
-def small_config(**kw):
-    base = dict(dtype="float64", pointwise_method="exact", robot_speeds=(0.5, 1.0), robot_laterals=(-1.0, 0.0, 1.0),
-                robot_flex_scales=(0.25,), ped_intents=((1.0, 0.0), (1.0, 0.5, -1.0)), ped_flex_scales=(0.3, 1.0))
-    base.update(kw)
-    return SIGPConfig(**base)
+from test_feasibility import DT, line, small_config  # noqa: F401 - the same scene helpers
 
 
 def crossing_scene(offset=1.6):
