@@ -234,6 +234,7 @@ def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: 
     without a C++ compiler) gives ``None`` and its reason under ``"<name>_error"``.
     """
     from .export import ExportError, export_program, export_torchscript
+    from .export_passes import node_count
 
     cfg = planner.config
     old_threads = torch.get_num_threads()
@@ -251,7 +252,7 @@ def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: 
                     runners[name] = export_torchscript(planner)
                 elif name == "exported":
                     program = export_program(planner)
-                    result["exported_nodes"] = sum(1 for nd in program.graph.nodes if nd.op == "call_function")
+                    result["exported_nodes"] = node_count(program)
                     runners[name] = program.module()
                 else:
                     runners[name] = _aoti_runner(planner, result, tmp)

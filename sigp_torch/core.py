@@ -88,10 +88,10 @@ class PlanSettings(NamedTuple):
     max_collision_prob: float
     risk_weights: str
     traceable: bool
-    risk_contact_distance: float = 0.0
-    risk_velocity_std: float = 0.0
-    escape_headings: int = 0
-    escape_velocity: float = 1.0
+    risk_contact_distance: float
+    risk_velocity_std: float
+    escape_headings: int
+    escape_velocity: float
 
 
 class CoreTerms(NamedTuple):
@@ -180,19 +180,27 @@ def _cat_bases(a: Bases, b: Bases) -> Bases:
 
 # --------------------------------------------------------------- overlap
 def _pointwise_sparse(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
-                      steps: int, window: int) -> Tuple[torch.Tensor, torch.Tensor]:
+                      steps: int, window: int, contact_distance: float,
+                      velocity_std: float = 0.0) -> Tuple[torch.Tensor, torch.Tensor]:
     """``sum_tau log(1 - P_tau)`` ``(B, L, n, K)`` over the first ``steps``
     refined steps and the per-step values of the first ``window`` of them
-    ``(B, L, n, K, H)``, sparse (``overlap.sparse_pointwise``: only the steps
-    within reach are evaluated, found coarse to fine; gaps once per pair of
-    intentions, the flexibility scales sharing a mean)."""
+    ``(B, L, n, K, H)``, contact within ``contact_distance``, sparse
+    (``overlap.sparse_pointwise``: only the steps within reach are evaluated,
+    found coarse to fine; gaps once per pair of intentions, the flexibility
+    scales sharing a mean). ``velocity_std > 0`` raises each pedestrian basis's
+    variance ``t`` s ahead by ``(velocity_std t)^2`` (refined step ``j`` is
+    ``t = dt (1 + j / substeps)``)."""
     r_mean, r_var = refine_steps(robot.mean, robot.var, s.overlap_substeps)
     p_mean, p_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
+    if velocity_std > 0.0:
+        j = torch.arange(p_var.shape[-1], dtype=p_var.dtype, device=p_var.device)
+        t = s.dt * (1.0 + j / s.overlap_substeps)  # shape: (T',)
+        p_var = p_var + (velocity_std * t) ** 2
     table: Optional[torch.Tensor] = None
     if s.pointwise_method == "table":
         table = p.table
     return sparse_pointwise(r_mean, r_var, p_mean, p_var, valid, p.robot_flex.shape[0], p.ped_flex.shape[0],
-                            s.contact_distance, s.pointwise_method, table, steps, window)
+                            contact_distance, s.pointwise_method, table, steps, window)
 
 
 def separate_risk(s: PlanSettings) -> bool:
@@ -205,19 +213,9 @@ def risk_window(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, va
                 window: int) -> torch.Tensor:
     """Per-step ``log(1 - P(contact))`` ``(B, L, n, K, H)`` of the first ``window``
     refined steps for the chance constraint: contact within
-    ``risk_contact_distance``, each pedestrian basis's variance ``t`` s ahead
-    raised by ``(risk_velocity_std t)^2`` (refined step ``j`` is ``t = dt (1 + j / substeps)``)."""
-    r_mean, r_var = refine_steps(robot.mean, robot.var, s.overlap_substeps)
-    p_mean, p_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
-    if s.risk_velocity_std > 0.0:
-        j = torch.arange(p_var.shape[-1], dtype=p_var.dtype, device=p_var.device)
-        t = s.dt * (1.0 + j / s.overlap_substeps)  # shape: (T',)
-        p_var = p_var + (s.risk_velocity_std * t) ** 2
-    table: Optional[torch.Tensor] = None
-    if s.pointwise_method == "table":
-        table = p.table
-    return sparse_pointwise(r_mean, r_var, p_mean, p_var, valid, p.robot_flex.shape[0], p.ped_flex.shape[0],
-                            s.risk_contact_distance, s.pointwise_method, table, window, window)[1]
+    ``risk_contact_distance``, pedestrian variances raised by ``risk_velocity_std``."""
+    return _pointwise_sparse(p, s, robot, peds, valid, window, window, s.risk_contact_distance,
+                             s.risk_velocity_std)[1]
 
 
 def _pair_means(robot: Bases, peds: Bases) -> Tuple[torch.Tensor, torch.Tensor]:
@@ -234,9 +232,11 @@ def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: B
     h = 0 if risk_steps <= 0 else (risk_steps - 1) * s.overlap_substeps + 1
     if s.overlap == "pointwise":
         if h > 0 and separate_risk(s):
-            lam = _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, 0)[0]
+            lam = _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, 0,
+                                    s.contact_distance)[0]
             return lam, risk_window(p, s, robot, peds, valid, h)
-        return _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, h)
+        return _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, h,
+                                 s.contact_distance)
     vmask = valid.unsqueeze(1).unsqueeze(-1).to(robot.mean.dtype)  # shape: (B, 1, n, 1)
     rm, pmn = _pair_means(robot, peds)
     if s.overlap == "paper-joint":
@@ -250,10 +250,8 @@ def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: B
         lam = log_noncollision_small_radius(gap, var, s.contact_distance).sum(-1)
     else:
         raise ValueError("unknown overlap mode '" + s.overlap + "'")
-    if h > 0 and separate_risk(s):
+    if h > 0:  # the other modes have no per-step values of their own: the window is always its own pass
         contact = risk_window(p, s, robot, peds, valid, h)
-    elif h > 0:
-        contact = _pointwise_sparse(p, s, robot, peds, valid, h, h)[1]
     else:
         contact = torch.zeros(list(lam.shape) + [0], dtype=lam.dtype, device=lam.device)
     return lam * vmask, contact

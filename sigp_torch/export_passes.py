@@ -7,7 +7,7 @@ retries, before ``numerics._stacked_factor``) about 0.1 ms of Python
 dispatch; so the program ran about 1.4x slower than the eager planner
 although it ran fewer operators (1,046 against eager's 1,085 at n = 14).
 These passes (``optimise``, applied by ``export.export_program``) remove
-the nodes whose result is known at export (1,102 nodes to 830):
+the nodes whose result is known at export:
 
 ``fold_constants``
     Nodes that read only the program's buffers (the trained parameters) and
@@ -48,10 +48,6 @@ from torch.fx import Node
 _aten = torch.ops.aten
 
 
-def _pure_graph(gm: torch.fx.GraphModule) -> bool:
-    return all(n.op in ("placeholder", "output", "get_attr") or _pure(n) for n in gm.graph.nodes)
-
-
 def _pure(node: Node) -> bool:
     """A node whose value depends only on its arguments (foldable when they are known)."""
     if node.op != "call_function":
@@ -59,10 +55,6 @@ def _pure(node: Node) -> bool:
     t = node.target
     if t is operator.getitem:
         return True
-    if t is torch.ops.higher_order.cond:
-        gm = node.graph.owning_module
-        return all(isinstance(a, Node) and a.op == "get_attr" and _pure_graph(getattr(gm, a.target))
-                   for a in node.args[1:3])
     if not isinstance(t, torch._ops.OpOverload) or t.namespace != "aten":
         return False
     if t is _aten.detach_.default:  # ``torch.tensor(...)`` traces as lift_fresh_copy + detach_ of the copy
@@ -188,7 +180,7 @@ def merge_duplicates(ep: ExportedProgram) -> ExportedProgram:
         return ep
     seen: Dict = {}
     for n in list(graph.nodes):
-        if not _pure(n) or n.target is torch.ops.higher_order.cond:
+        if not _pure(n):  # higher-order operators (torch.cond) are not pure here
             continue
         key = _key(n)
         if key in seen:
