@@ -299,7 +299,8 @@ def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: 
 
 def _aoti_runner(planner: SIGPPlanner, result: Dict, tmp: str):
     """The planner compiled by AOTInductor into ``tmp`` (its compile time in ``result``)."""
-    from .export_aoti import compile_package, load_package
+    from .export import compile_package
+    from .export_aoti import load_package
 
     t0 = time.perf_counter()
     path = compile_package(planner, os.path.join(tmp, "planner_aoti.pt2"))

@@ -1,8 +1,9 @@
 """argparse value types shared by the ``sigp`` subcommands (a bad value is argparse's one-line
-usage error, exit code 2)."""
+usage error, exit code 2) and the ``KEY=VALUE`` option parser."""
 import argparse
+from typing import Any, Dict, Optional, Sequence
 
-__all__ = ["positive_int"]
+__all__ = ["parse_kv", "positive_int", "tuplify"]
 
 
 def positive_int(text: str) -> int:
@@ -14,3 +15,24 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
+
+
+def parse_kv(items: Optional[Sequence[str]], what: str) -> Dict[str, Any]:
+    """``KEY=VALUE`` items (``--set``, ``--sigp``) as a dict, each value read as YAML; ``what`` names
+    the option in the error."""
+    import yaml
+
+    out: Dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"{what} expects KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+def tuplify(x: Any) -> Any:
+    """YAML lists as (nested) tuples, the form ``SIGPConfig`` fields take."""
+    if isinstance(x, list):
+        return tuple(tuplify(v) for v in x)
+    return x

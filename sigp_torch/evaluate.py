@@ -44,6 +44,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import torch
 
 from .config import SIGPConfig
+from .focal import choose_ego, collate_focal, constant_velocity, with_dummy_slot  # noqa: F401 (re-exported)
 from .learn import (JointTerms, bases_log_density, crowd_posterior, fan_intents, intent_ranking, joint_terms,
                     split_ego)
 from .planner import SIGPPlanner
@@ -82,36 +83,6 @@ def displacement_metrics(means: torch.Tensor, log_post: torch.Tensor, truth: tor
         "min_ade": torch.gather(ade, -1, top_idx).min(-1).values,
         "min_fde": torch.gather(fde, -1, top_idx).min(-1).values,
     }
-
-
-def constant_velocity(obs: torch.Tensor, pred_len: int) -> torch.Tensor:
-    """Constant velocity from the last observed displacement: ``(..., m, 2) -> (..., T, 2)``."""
-    last = obs[..., -1, :]
-    vel = last - obs[..., -2, :]
-    k = torch.arange(1, pred_len + 1, dtype=obs.dtype, device=obs.device).view(-1, 1)
-    return last.unsqueeze(-2) + k * vel.unsqueeze(-2)
-
-
-def choose_ego(complete: torch.Tensor, agent_mask: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-    """Ego of each focal window: the first complete neighbour (neighbours are
-    ordered nearest first). Returns ``ego_index (B,)`` and ``has_ego (B,)``;
-    windows without one get index ``A`` (a dummy slot, see ``with_dummy_slot``)."""
-    cand = complete & agent_mask
-    cand[:, 0] = False
-    has = cand.any(-1)
-    a = complete.shape[-1]
-    first = torch.where(cand, torch.arange(a, device=complete.device), torch.full_like(cand, a, dtype=torch.long))
-    return first.min(-1).values, has
-
-
-def with_dummy_slot(positions: torch.Tensor, mask: torch.Tensor, agent_mask: torch.Tensor
-                    ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Append an agent slot (a copy of the focal agent, marked as padding) to
-    serve as the neutral ego of windows without one."""
-    pos = torch.cat((positions, positions[:, :1]), 1)
-    msk = torch.cat((mask, mask[:, :1]), 1)
-    am = torch.cat((agent_mask, torch.zeros_like(agent_mask[:, :1])), 1)
-    return pos, msk, am
 
 
 def untrained_planner(config: SIGPConfig) -> SIGPPlanner:
@@ -218,15 +189,6 @@ def cv_batch(batch: Dict[str, torch.Tensor], obs_len: int) -> Dict[str, torch.Te
     pred = constant_velocity(pos[:, 0, :obs_len], pos.shape[2] - obs_len)
     met = displacement_metrics(pred.unsqueeze(1), torch.zeros(pos.shape[0], 1, dtype=pos.dtype), pos[:, 0, obs_len:])
     return met
-
-
-def collate_focal(windows: Sequence[Any]) -> Dict[str, Any]:
-    """Collate focal windows into the dict ``evaluate_batch`` reads (plus ``scenes``)."""
-    from .data import collate_windows
-
-    wb = collate_windows(list(windows))
-    return {"positions": wb.positions, "mask": wb.mask, "agent_mask": wb.agent_mask, "complete": wb.complete,
-            "scenes": list(wb.scenes)}
 
 
 class _Acc:

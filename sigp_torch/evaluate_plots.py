@@ -5,7 +5,7 @@ from typing import Any, Dict, List, Sequence
 
 import torch
 
-from .evaluate import choose_ego, collate_focal, constant_velocity, with_dummy_slot
+from .focal import choose_ego, collate_focal, constant_velocity, with_dummy_slot
 from .learn import crowd_posterior, intent_ranking, joint_terms, split_ego
 from .planner import SIGPPlanner
 

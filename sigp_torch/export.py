@@ -82,7 +82,7 @@ from typing import List, Optional, Tuple
 import torch
 from torch import nn
 
-from . import core, export_passes
+from . import core, export_aoti, export_passes
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
 from .robots import robot_command
 from .validate import _vals_str, check_tensors
@@ -353,6 +353,21 @@ def export_program(planner, max_peds: int = 4096, optimise: bool = True):
         return export_passes.optimise(program) if optimise else program
 
 
+def compile_package(planner, path: str, max_peds: int = 4096) -> str:
+    """Compile ``planner`` into the AOTInductor package ``path`` (returned; ``export_aoti``)."""
+    if planner.config.selection != "star":
+        raise ExportError(f"selection '{planner.config.selection}' cannot be exported with --format aoti "
+                          f"(supported: star); re-export with --selection star")
+    missing = export_aoti.compiler_missing()
+    if missing is not None:
+        raise ExportError(missing)
+    program = export_program(planner, max_peds=max_peds)
+    try:
+        return export_aoti.compile_program(program, path)
+    except Exception as err:  # noqa: BLE001 - re-raised with context
+        raise ExportError(f"AOTInductor failed to compile the planner ({type(err).__name__}): {err}") from err
+
+
 def save(planner, path: str, fmt: str = "torchscript") -> None:
     """Export ``planner`` to ``path`` in format ``fmt``."""
     if fmt == "torchscript":
@@ -360,8 +375,6 @@ def save(planner, path: str, fmt: str = "torchscript") -> None:
     elif fmt == "export":
         torch.export.save(export_program(planner), path)
     elif fmt == "aoti":
-        from .export_aoti import compile_package
-
         compile_package(planner, path)
     else:
         raise ExportError(f"unknown format {fmt!r} (valid: {', '.join(FORMATS)})")
@@ -369,12 +382,10 @@ def save(planner, path: str, fmt: str = "torchscript") -> None:
 
 def load(path: str):
     """Load an exported planner as a callable (any format)."""
-    from .export_aoti import is_package, load_package
-
     try:
         return torch.jit.load(path)
     except Exception:  # noqa: BLE001 - not TorchScript: an AOTInductor package or torch.export
-        return load_package(path) if is_package(path) else torch.export.load(path).module()
+        return export_aoti.load_package(path) if export_aoti.is_package(path) else torch.export.load(path).module()
 
 
 from .parity import parity, parity_scene  # noqa: E402,F401  (sigp export --parity; re-exported)

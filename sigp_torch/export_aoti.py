@@ -45,21 +45,14 @@ def compiler_missing() -> Optional[str]:
     return "AOTInductor needs a C++ compiler (g++, c++ or clang++ on PATH, or $CXX); none was found"
 
 
-def compile_package(planner, path: str, max_peds: int = 4096) -> str:
-    """Compile ``planner`` into the AOTInductor package ``path`` (returned)."""
-    from .export import ExportError, export_program
-
-    if planner.config.selection != "star":
-        raise ExportError(f"selection '{planner.config.selection}' cannot be exported with --format aoti "
-                          f"(supported: star); re-export with --selection star")
+def compile_program(program, path: str) -> str:
+    """Compile a ``torch.export`` program of the planner (``export.export_program``) into the
+    AOTInductor package ``path`` (returned). ``export.compile_package`` does this for a planner,
+    with its checks and error messages; this module imports nothing of ``sigp_torch``."""
     missing = compiler_missing()
     if missing is not None:
-        raise ExportError(missing)
-    program = export_program(planner, max_peds=max_peds)
-    try:
-        return torch._inductor.aoti_compile_and_package(program, package_path=path)
-    except Exception as err:  # noqa: BLE001 - re-raised with context
-        raise ExportError(f"AOTInductor failed to compile the planner ({type(err).__name__}): {err}") from err
+        raise RuntimeError(missing)
+    return torch._inductor.aoti_compile_and_package(program, package_path=path)
 
 
 def is_package(path: str) -> bool:

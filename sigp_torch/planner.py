@@ -10,7 +10,7 @@ from typing import Optional, Tuple
 import torch
 from torch import nn
 
-from . import core
+from . import checkpoint_format, core
 from .bases import Bases
 from .config import SIGPConfig
 from .crowd_model import CrowdModel
@@ -18,6 +18,7 @@ from .core import CoreTerms, PlannerParams, PlanSettings, settings_from_config
 from .kernels import TimeKernel
 from .numerics import inv_softplus
 from .overlap import noncollision_table
+from .robots import config_for_robot, load_robot_profile, profile_command
 from .select import coordinate_ascent, enumerate_full, star_pick
 from .validate import check_scene
 
@@ -366,16 +367,12 @@ class SIGPPlanner(nn.Module):
         fields) are applied last. ``plan()`` then also returns ``command``: the
         first-step velocity limited by the profile's acceleration and, for a unicycle,
         tracked as ``(v, omega)``."""
-        from .robots import config_for_robot, load_robot_profile
-
         prof = load_robot_profile(profile)
         cfg = dataclasses.replace(config_for_robot(prof), **config_changes)
         if checkpoint is None:
             planner = cls(cfg)
         else:
-            from .checkpoint import load_crowd_model
-
-            planner = load_crowd_model(checkpoint, config=cfg)
+            planner = checkpoint_format.load_crowd_model(checkpoint, cls, config=cfg)
         planner.profile = prof
         planner.eval()
         return planner
@@ -388,8 +385,6 @@ class SIGPPlanner(nn.Module):
         prof = getattr(self, "profile", None)
         if prof is None:
             return None
-        from .robots import profile_command
-
         rh = torch.as_tensor(robot_history, dtype=velocity.dtype)
         heading = None if robot_heading is None else torch.as_tensor(robot_heading, dtype=velocity.dtype)
         return profile_command(velocity, rh, heading, prof, self.config.dt)
@@ -404,11 +399,9 @@ class SIGPPlanner(nn.Module):
         flexibility scales, proposer; ``checkpoint.load_crowd_model``) on a
         robot side from ``SIGPConfig()`` plus ``config_changes``: what a robot
         uses, since the checkpoints are fitted with a pedestrian as the robot."""
-        from .checkpoint import load_crowd_model, load_planner
-
         if crowd_only:
-            return load_crowd_model(path, **config_changes)
-        return load_planner(path, **config_changes)
+            return checkpoint_format.load_crowd_model(path, cls, **config_changes)
+        return checkpoint_format.load_planner(path, cls, **config_changes)
 
     def replace(self, **changes) -> "SIGPPlanner":
         """A planner with ``dataclasses.replace(config, **changes)`` and these learned

@@ -51,4 +51,4 @@ def test_aoti_is_not_a_torch_export_program(package, tmp_path):
 
 def test_aoti_refuses_sampled_selection(planner, tmp_path):
     with pytest.raises(E.ExportError, match="--format aoti"):
-        A.compile_package(planner.replace(selection="sampled"), str(tmp_path / "x.pt2"))
+        E.compile_package(planner.replace(selection="sampled"), str(tmp_path / "x.pt2"))

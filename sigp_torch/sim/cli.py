@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-from ..cli_types import positive_int  # noqa: E402
+from ..cli_types import parse_kv as _parse_kv, positive_int, tuplify as _tuplify  # noqa: E402
 
 __all__ = ["add_subcommands", "main", "format_table", "results_json", "ProgressBar"]
 
@@ -61,24 +61,6 @@ from .report import format_table, results_json  # noqa: E402,F401 (re-exported)
 # ----------------------------------------------------------------------------
 # Commands
 # ----------------------------------------------------------------------------
-
-
-def _parse_kv(items: Optional[Sequence[str]], what: str) -> dict[str, Any]:
-    import yaml
-
-    out: dict[str, Any] = {}
-    for item in items or []:
-        if "=" not in item:
-            raise ValueError(f"{what} expects KEY=VALUE, got {item!r}")
-        k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
-    return out
-
-
-def _tuplify(x: Any) -> Any:
-    if isinstance(x, list):
-        return tuple(_tuplify(v) for v in x)
-    return x
 
 
 def _add_run_args(p: argparse.ArgumentParser, *, demo: bool) -> None:

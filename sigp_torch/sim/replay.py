@@ -352,7 +352,7 @@ def run_with_bag(args, run) -> int:
 
 
 def _check_replays(args) -> None:
-    from .cli import _parse_kv
+    from ..cli_types import parse_kv as _parse_kv
     from .scenarios import load_scenario
 
     try:

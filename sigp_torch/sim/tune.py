@@ -103,7 +103,7 @@ def add_subcommand(subparsers) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from .cli import _parse_kv, _tuplify
+    from ..cli_types import parse_kv as _parse_kv, tuplify as _tuplify
 
     try:
         grid = {k: [_tuplify(v) for v in vals] for k, vals in parse_grid(args.grid).items()}

@@ -266,7 +266,7 @@ def unwinnable_share(
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    from .cli import _parse_kv
+    from ..cli_types import parse_kv as _parse_kv
     from .scenarios import load_scenario
 
     ap = argparse.ArgumentParser(prog="python -m sigp_torch.sim.unwinnable",
