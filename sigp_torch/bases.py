@@ -353,7 +353,9 @@ def retimed_robot_bases(hyper: torch.Tensor, history: torch.Tensor, cur: torch.T
         t_hit = t_now + span
         t_cond = torch.cat((t_h, t_hit.unsqueeze(-1), torch.maximum(t_hit, t_fut[-1]).unsqueeze(-1),
                             (t_now + 0.5 * span).unsqueeze(-1)), -1)  # shape: (..., P, Q, C)
-        mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, None, weighted, t_fut, traceable)
+        last = it == passes  # (the passes before only time the route: their means, no covariance or weight)
+        mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, None, weighted if last else None,
+                                                t_fut, traceable, last)
         if it < passes:
             steps = torch.cat((zero, mean.squeeze(-3)), -2)  # shape: (..., P, Q, T + 1, 2), from the position now
             peak = safe_norm(steps[..., 1:, :] - steps[..., :-1, :]).amax(-1) / dt  # shape: (..., P, Q)
@@ -384,11 +386,23 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
         ``Bases`` ``(..., E * S, T, 2)``; the log-weight is the flexibility
         prior only (they are chosen by risk, never by weight).
     """
+    if frame is None:
+        frame = goal_frame(history, goal)
+    mean, cov = evasive_posterior(hyper, history, dt, horizon, moves, goal_noise, traceable, frame)
+    loglik = torch.zeros(mean.shape[:-2], dtype=mean.dtype, device=mean.device)
+    return expand_flexibility_shared(mean, cov, loglik, flex, log_flex_prior)
+
+
+def evasive_posterior(hyper: torch.Tensor, history: torch.Tensor, dt: float, horizon: int, moves: torch.Tensor,
+                      goal_noise: float, traceable: bool,
+                      frame: Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
+                      ) -> Tuple[torch.Tensor, torch.Tensor]:
+    """The GP posterior of each move of ``evasive_bases_hyper``: means ``(..., E, T, 2)``
+    and covariances ``(..., E, T, T)`` (one factor per move: moves of several kinds
+    may be conditioned in one call, each giving what it gives alone)."""
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
-    if frame is None:
-        frame = goal_frame(history, goal)
     cur, _, unit, perp = frame
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
@@ -405,15 +419,14 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
     n_cond = torch.cat((as_dtype(hyper[3], dtype).expand([m]),
                         torch.full([2], goal_noise * goal_noise, dtype=dtype, device=dev)), -1)  # shape: (C,)
     mean, cov, _ = gp_condition_shared(hyper, t_cond, y_cond.unsqueeze(-3), n_cond, None, None, t_fut, traceable)
-    mean = mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2)  # shape: (..., E, T, 2); cov (..., E, T, T)
-    loglik = torch.zeros(bshape, dtype=dtype, device=dev)
-    return expand_flexibility_shared(mean, cov, loglik, flex, log_flex_prior)
+    return mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2), cov  # shape: (..., E, T, 2), (..., E, T, T)
 
 
 def escape_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
                        headings: int, speed: float, goal_noise: float, flex: torch.Tensor,
                        log_flex_prior: torch.Tensor, traceable: bool = False,
-                       frame: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = None) -> Bases:
+                       frame: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = None,
+                       cov: Optional[torch.Tensor] = None) -> Bases:
     """Straight-line escape bases of the robot: from its position now at ``speed``
     (m/s) along ``headings`` evenly spaced directions, the first towards the goal
     (angle ``2 pi d / headings`` to its left).
@@ -421,7 +434,9 @@ def escape_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.T
     The mean is the straight line, ``cur + speed u_d tau dt`` at the future steps
     ``tau = 1..T`` (a holonomic robot's velocity change within one step); the
     covariance is that of the robot's GP conditioned on its history and on the
-    line's endpoint (``evasive_bases_hyper``'s for a move to it at the horizon).
+    line's endpoint (``evasive_bases_hyper``'s for a move to it at the horizon;
+    ``cov (..., D, T, T)``: those covariances if already computed, from
+    ``evasive_posterior`` of ``escape_moves``).
     Without a goal direction (at the goal) every escape is a stop.
 
     Returns ``Bases`` ``(..., D * S, T, 2)``, log-weights the flexibility prior only.
@@ -431,20 +446,26 @@ def escape_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.T
     if frame is None:
         frame = goal_frame(history, goal)
     cur, _, unit, perp = frame
+    moves, cos, sin = escape_moves(headings, speed, horizon, dt, dtype, dev)
+    if cov is None:
+        cov = evasive_posterior(hyper, history, dt, horizon, moves, goal_noise, traceable, frame)[1]
+    dirs = unit.unsqueeze(-2) * cos.unsqueeze(-1) + perp.unsqueeze(-2) * sin.unsqueeze(-1)  # shape: (..., D, 2)
+    t = (torch.arange(horizon, dtype=dtype, device=dev) + 1.0) * dt  # shape: (T,)
+    line = cur.unsqueeze(-2).unsqueeze(-2) + speed * dirs.unsqueeze(-2) * t.unsqueeze(-1)  # shape: (..., D, T, 2)
+    loglik = torch.zeros(line.shape[:-2], dtype=dtype, device=dev)
+    return expand_flexibility_shared(line, cov, loglik, flex, log_flex_prior)
+
+
+def escape_moves(headings: int, speed: float, horizon: int, dt: float, dtype: torch.dtype, dev: torch.device
+                 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The moves ``(D, 3)`` (``evasive_bases_hyper``'s rows) to the escape lines' endpoints
+    and the cosines and sines ``(D,)`` of their headings (``escape_bases_hyper``)."""
     span = horizon * dt
     ang = torch.arange(headings, dtype=dtype, device=dev) * (2.0 * 3.141592653589793 / headings)  # shape: (D,)
     cos = torch.cos(ang)
     sin = torch.sin(ang)
     moves = torch.stack((speed * span * cos, speed * span * sin, torch.full_like(cos, span)), -1)  # shape: (D, 3)
-    ev = evasive_bases_hyper(hyper, history, goal, dt, horizon, moves, goal_noise, flex, log_flex_prior,
-                             traceable, frame)
-    dirs = unit.unsqueeze(-2) * cos.unsqueeze(-1) + perp.unsqueeze(-2) * sin.unsqueeze(-1)  # shape: (..., D, 2)
-    t = (torch.arange(horizon, dtype=dtype, device=dev) + 1.0) * dt  # shape: (T,)
-    line = cur.unsqueeze(-2).unsqueeze(-2) + speed * dirs.unsqueeze(-2) * t.unsqueeze(-1)  # shape: (..., D, T, 2)
-    s_n = flex.shape[0]
-    batch = list(cur.shape[:-1])
-    mean = line.unsqueeze(-3).expand(batch + [headings, s_n, horizon, 2]).reshape(batch + [headings * s_n, horizon, 2])
-    return Bases(mean, ev.cov, ev.var, ev.log_w, ev.intent_loglik)
+    return moves, cos, sin
 
 
 # Public entry points taking a ``TimeKernel`` module; the ``*_hyper`` twins take

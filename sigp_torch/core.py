@@ -18,15 +18,15 @@ proposer module, since TorchScript cannot pass a module to a function)::
 built by ``SIGPPlanner.params()``); ``PlanSettings`` every scalar of the
 configuration (``settings_from_config``).
 """
-from typing import NamedTuple, Optional, Tuple
+from typing import List, NamedTuple, Optional, Tuple
 
 import torch
 
-from .bases import Bases, constant_velocity_estimate_hyper, escape_bases_hyper, evasive_bases_hyper, goal_frame, \
-    pedestrian_bases_hyper, robot_bases_hyper
+from .bases import Bases, constant_velocity_estimate_hyper, escape_bases_hyper, escape_moves, evasive_posterior, \
+    expand_flexibility_shared, goal_frame, pedestrian_bases_hyper, robot_bases_hyper
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, \
     sparse_pointwise
-from .numerics import eps, logsumexp_dim, safe_norm
+from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
 from .select import joint_score, logsumexp_star, select_sampled, star_pick, star_scores
 
 
@@ -161,21 +161,37 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
                               p.robot_log_flex_prior, s.robot_progress_weight, s.traceable, frame, s.robot_retime)
     if not with_evasive:
         return robot
-    if p.evasive.shape[0] > 0:
-        ev = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise,
-                                 p.robot_flex, p.robot_log_flex_prior, s.traceable, frame)
-        robot = _cat_bases(robot, ev)
+    n_e = p.evasive.shape[0]
+    esc_cov: Optional[torch.Tensor] = None
+    parts = [robot]
+    if n_e > 0:
+        moves = p.evasive
+        if s.escape_headings > 0:  # the escape lines' covariances in the same conditioning call
+            esc_moves = escape_moves(s.escape_headings, s.escape_velocity, s.horizon, s.dt, rh.dtype, rh.device)[0]
+            moves = torch.cat((as_dtype(p.evasive, rh.dtype), esc_moves))
+        mean, cov = evasive_posterior(p.robot_hyper, rh, s.dt, s.horizon, moves, s.robot_goal_noise, s.traceable,
+                                      frame)
+        if s.escape_headings > 0:
+            esc_cov = cov[..., n_e:, :, :]
+            mean = mean[..., :n_e, :, :]
+            cov = cov[..., :n_e, :, :]
+        parts.append(expand_flexibility_shared(mean, cov, torch.zeros(mean.shape[:-2], dtype=mean.dtype,
+                                                                      device=mean.device),
+                                               p.robot_flex, p.robot_log_flex_prior))  # as evasive_bases_hyper
     if s.escape_headings > 0:
-        esc = escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings, s.escape_velocity,
-                                 s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior, s.traceable, frame)
-        robot = _cat_bases(robot, esc)
-    return robot
+        parts.append(escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings,
+                                        s.escape_velocity, s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior,
+                                        s.traceable, frame, esc_cov))
+    if len(parts) == 1:
+        return robot
+    return _cat_bases(parts)
 
 
-def _cat_bases(a: Bases, b: Bases) -> Bases:
-    """Robot bases ``a (B, L, ...)`` then ``b (B, E, ...)``."""
-    return Bases(torch.cat((a.mean, b.mean), -3), torch.cat((a.cov, b.cov), -3), torch.cat((a.var, b.var), -2),
-                 torch.cat((a.log_w, b.log_w), -1), torch.cat((a.intent_loglik, b.intent_loglik), -1))
+def _cat_bases(parts: List[Bases]) -> Bases:
+    """Robot bases ``(B, L, ...)``, ``(B, E, ...)``, ... one after the other (one ``cat`` per field)."""
+    return Bases(torch.cat([b.mean for b in parts], -3), torch.cat([b.cov for b in parts], -3),
+                 torch.cat([b.var for b in parts], -2), torch.cat([b.log_w for b in parts], -1),
+                 torch.cat([b.intent_loglik for b in parts], -1))
 
 
 # --------------------------------------------------------------- overlap

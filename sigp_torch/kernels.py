@@ -31,7 +31,7 @@ def time_kernel(s: torch.Tensor, t: torch.Tensor, hyper: torch.Tensor) -> torch.
     lo = torch.minimum(ss, tt)
     hi = torch.maximum(ss, tt)
     ibm = lo * lo * (3.0 * hi - lo) / 6.0
-    h = as_dtype(hyper, s.dtype)
+    h = as_dtype(hyper, s.dtype).unbind(0)  # one call for the three entries
     return h[0] + h[1] * ss * tt + h[2] * ibm
 
 

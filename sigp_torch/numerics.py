@@ -50,15 +50,16 @@ def cholesky_jitter(matrix: torch.Tensor, traceable: bool = False) -> torch.Tens
         if not torch.jit.is_scripting():
             return _stacked_factor(matrix, first)
     chol, info = torch.linalg.cholesky_ex(_jittered(matrix, first))
-    ok = info == 0  # shape: (...)
     if traceable:
-        return _retried_factor(matrix, chol, ok)
-    all_ok = bool(ok.all())
-    for attempt in range(first + 1, 5):
-        if all_ok:
-            break
-        chol, ok = _retry(matrix, chol, ok, attempt)
-        all_ok = bool(ok.all())
+        return _retried_factor(matrix, chol, info == 0)
+    all_ok = not bool(info.any())  # (info: 0 where factorised)
+    if not all_ok:
+        ok = info == 0  # shape: (...)
+        for attempt in range(first + 1, 5):
+            chol, ok = _retry(matrix, chol, ok, attempt)
+            all_ok = bool(ok.all())
+            if all_ok:
+                break
     if not all_ok:
         raise ValueError("covariance is not positive definite even with jitter; check the kernel hyperparameters")
     return chol
@@ -67,8 +68,9 @@ def cholesky_jitter(matrix: torch.Tensor, traceable: bool = False) -> torch.Tens
 def _jittered(matrix: torch.Tensor, attempt: int) -> torch.Tensor:
     """``matrix`` plus attempt ``attempt``'s jitter times its mean diagonal (at least 1)."""
     scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
-    eye = torch.eye(matrix.shape[-1], dtype=matrix.dtype, device=matrix.device)
-    return matrix + (_attempt_jitter(jitter(matrix.dtype), attempt) * scale)[..., None, None] * eye
+    # (the entries of ``(jitter * scale)[..., None, None] * eye``: the diagonal, zeros elsewhere)
+    return matrix + torch.diag_embed((_attempt_jitter(jitter(matrix.dtype), attempt) * scale).unsqueeze(-1)
+                                     .expand(list(scale.shape) + [matrix.shape[-1]]))
 
 
 def _retry(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor, attempt: int

@@ -153,7 +153,34 @@ class SIGPPlanner(nn.Module):
 
     def params(self) -> PlannerParams:
         """The core's ``PlannerParams`` from this planner's parameters
-        (differentiable: gradients flow back to the parameters)."""
+        (differentiable: gradients flow back to the parameters).
+
+        Without gradients (``plan``) the tensors of the previous call are reused
+        while every parameter and buffer is the same tensor, unmodified (its
+        version counter and storage unchanged; an optimiser step, ``load_state_dict``
+        or ``.to()`` changes them, an in-place write through ``.data`` does not) and
+        the dtype and pointwise method are the same."""
+        if torch.is_grad_enabled():
+            return self._build_params()
+        state = []
+        stack = [self]
+        while stack:  # every module's parameters and buffers (a plain walk: parameters() costs 4x more)
+            mod = stack.pop()
+            for tensors in (mod._parameters, mod._buffers):
+                for t in tensors.values():
+                    if t is not None:
+                        state.append((t, t._version, t.data_ptr()))
+            stack.extend(mod._modules.values())
+        key = (self.config.torch_dtype, self.config.pointwise_method)
+        cached = self.__dict__.get("_params_cache")
+        if cached is not None and cached[1] == key and len(cached[0]) == len(state) and all(
+                a[0] is b[0] and a[1] == b[1] and a[2] == b[2] for a, b in zip(cached[0], state)):
+            return cached[2]
+        params = self._build_params()
+        self.__dict__["_params_cache"] = (state, key, params)  # (not a module attribute: no state_dict entry)
+        return params
+
+    def _build_params(self) -> PlannerParams:
         cfg = self.config
         dt = cfg.torch_dtype
         table = noncollision_table(dt, self.robot_speeds.device) if cfg.pointwise_method == "table" \
@@ -319,8 +346,10 @@ class SIGPPlanner(nn.Module):
             vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk = core.select_plan(s, rh, terms,
                                                                                           self._generator)
             methods = [cfg.selection]
+        # one screen of the three (a non-finite entry makes the sum non-finite), then the one to name
+        finite = bool(torch.isfinite(vel.sum() + mean.sum() + score.sum()))
         for name, t in (("velocity", vel), ("robot_mean", mean), ("score", score)):
-            if not bool(torch.isfinite(t).all()):
+            if not finite and not bool(torch.isfinite(t).all()):
                 raise ValueError(f"plan produced a non-finite {name}; inputs: robot at {rh[:, -1].tolist()}, "
                                  f"goal {rg.tolist()} (please report this scene)")
         uniq = sorted(set(methods))

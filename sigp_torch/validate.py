@@ -126,7 +126,6 @@ def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Opti
     a mask, ``(history, n', 2)`` with ``n' != history`` (8 people of 5 steps
     or 8 steps of 5 people?); the message says how to fix it.
     """
-    pre = "scene " if batched else ""
     lead = 1 if batched else 0
     work = torch.float64 if local else dtype
     rh = _real(rh, "robot_history", work)
@@ -150,6 +149,8 @@ def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Opti
                          + ", got " + _shape_str(ph.shape[1 - lead:]))
     n = ph.shape[1]
     m = ph.shape[2]
+    rh_in = rh
+    rg_in = rg
     layout = ("peds_history: shape " + _shape_str(ph.shape[1 - lead:]))
     fix = ("; the planner takes (n, m, 2) (pedestrian, step, xy): pass peds_history.transpose("
            + ("1, 2" if batched else "0, 1") + ") if it is time-major")
@@ -162,6 +163,50 @@ def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Opti
         raise ValueError(layout + " is ambiguous: " + str(n) + " pedestrians of " + str(m) + " steps, or "
                          + str(n) + " steps of " + str(m) + " pedestrians (time-major)?" + fix
                          + ", or give peds_mask (shape (n, m)) to confirm the layout")
+    want = [bsz, n, m] if batched else [n, m]
+    if pm is None:
+        mask = torch.ones([bsz, n, m], dtype=torch.bool, device=ph.device)
+    else:
+        mask = pm
+        if not batched:
+            mask = mask.unsqueeze(0)
+        if mask.dtype != torch.bool:
+            _check_robot_finite(rh, rg, batched)
+            raise ValueError("peds_mask: expected a bool tensor (True = observed), got dtype "
+                             + _dtype_str(mask.dtype))
+        if mask.numel() == 0 and n == 0:
+            mask = mask.reshape(bsz, 0, m)
+        if mask.dim() != 3 or mask.shape[0] != bsz or mask.shape[1] != n or mask.shape[2] != m:
+            _check_robot_finite(rh, rg, batched)
+            raise ValueError("peds_mask: expected shape " + _shape_str(want) + " matching peds_history, got "
+                             + _shape_str(mask.shape[1 - lead:]))
+    agents = torch.ones([bsz, n], dtype=torch.bool, device=ph.device)
+    if am is not None:
+        if am.dtype != torch.bool or am.dim() != 2 or am.shape[0] != bsz or am.shape[1] != n:
+            _check_robot_finite(rh, rg, batched)
+            raise ValueError("agent_mask: expected a bool tensor of shape " + _shape_str([bsz, n]) + ", got "
+                             + _dtype_str(am.dtype) + " " + _shape_str(am.shape))
+        agents = am
+        mask = mask & am.unsqueeze(-1)
+    ph_in = ph
+    ph = torch.where(mask.unsqueeze(-1), ph, torch.zeros_like(ph))
+    if local:
+        origin = rh[:, -1, :].to(torch.float64)
+        rh = (rh - origin.unsqueeze(1)).to(dtype)
+        rg = (rg - origin).to(dtype)
+        ph = torch.where(mask.unsqueeze(-1), ph - origin.unsqueeze(1).unsqueeze(1), torch.zeros_like(ph)).to(dtype)
+    else:
+        origin = torch.zeros([bsz, 2], dtype=torch.float64, device=rh.device)
+    # one screen of the results (a non-finite input or a too-far point leaves a non-finite entry in
+    # them; masked entries are zeros): only when it fails, the checks that name the first problem
+    if not bool(torch.isfinite(rh.sum() + rg.sum() + ph.sum())):
+        _check_finite(rh_in, rg_in, ph_in, mask, rh, rg, ph, dtype, batched, local)
+    return rh, rg, ph, mask, agents, origin
+
+
+def _check_robot_finite(rh: torch.Tensor, rg: torch.Tensor, batched: bool) -> None:
+    """The robot's history and goal (``check_tensors``' work dtype) are finite, else a ``ValueError``."""
+    pre = "scene " if batched else ""
     bad = ~torch.isfinite(rh).all(-1)
     if bool(bad.any()):
         ix = _first_bad(bad)
@@ -172,41 +217,22 @@ def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Opti
         ix = _first_bad(bad)
         raise ValueError("robot_goal: " + (pre + str(ix[0]) + " " if batched else "") + "is not finite: "
                          + _vals_str(rg[ix[0]]))
-    want = [bsz, n, m] if batched else [n, m]
-    if pm is None:
-        mask = torch.ones([bsz, n, m], dtype=torch.bool, device=ph.device)
-    else:
-        mask = pm
-        if not batched:
-            mask = mask.unsqueeze(0)
-        if mask.dtype != torch.bool:
-            raise ValueError("peds_mask: expected a bool tensor (True = observed), got dtype "
-                             + _dtype_str(mask.dtype))
-        if mask.numel() == 0 and n == 0:
-            mask = mask.reshape(bsz, 0, m)
-        if mask.dim() != 3 or mask.shape[0] != bsz or mask.shape[1] != n or mask.shape[2] != m:
-            raise ValueError("peds_mask: expected shape " + _shape_str(want) + " matching peds_history, got "
-                             + _shape_str(mask.shape[1 - lead:]))
-    agents = torch.ones([bsz, n], dtype=torch.bool, device=ph.device)
-    if am is not None:
-        if am.dtype != torch.bool or am.dim() != 2 or am.shape[0] != bsz or am.shape[1] != n:
-            raise ValueError("agent_mask: expected a bool tensor of shape " + _shape_str([bsz, n]) + ", got "
-                             + _dtype_str(am.dtype) + " " + _shape_str(am.shape))
-        agents = am
-        mask = mask & am.unsqueeze(-1)
-    bad = mask & ~torch.isfinite(ph).all(-1)
+
+
+def _check_finite(rh_in: torch.Tensor, rg_in: torch.Tensor, ph_in: torch.Tensor, mask: torch.Tensor,
+                  rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, dtype: torch.dtype, batched: bool,
+                  local: bool) -> None:
+    """The finiteness checks of ``check_tensors`` in their order: the inputs (in the
+    work dtype), then (``local``) the results in ``dtype``; the first problem raises."""
+    pre = "scene " if batched else ""
+    _check_robot_finite(rh_in, rg_in, batched)
+    bad = mask & ~torch.isfinite(ph_in).all(-1)
     if bool(bad.any()):
         ix = _first_bad(bad)
         where = (pre + str(ix[0]) + ", " if batched else "") + "pedestrian " + str(ix[1]) + ", step " + str(ix[2])
-        raise ValueError("peds_history: " + where + " is not finite (" + _vals_str(ph[ix[0], ix[1], ix[2]])
+        raise ValueError("peds_history: " + where + " is not finite (" + _vals_str(ph_in[ix[0], ix[1], ix[2]])
                          + "); mark missing observations False in peds_mask instead")
-    ph = torch.where(mask.unsqueeze(-1), ph, torch.zeros_like(ph))
-    origin = torch.zeros([bsz, 2], dtype=torch.float64, device=rh.device)
     if local:
-        origin = rh[:, -1, :].to(torch.float64)
-        rh = (rh - origin.unsqueeze(1)).to(dtype)
-        rg = (rg - origin).to(dtype)
-        ph = torch.where(mask.unsqueeze(-1), ph - origin.unsqueeze(1).unsqueeze(1), torch.zeros_like(ph)).to(dtype)
         far = ~torch.isfinite(rg).all(-1)
         if bool(far.any()):
             ix = _first_bad(far)
@@ -223,6 +249,5 @@ def check_tensors(rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: Opti
             ix = _first_bad(far)
             raise ValueError("robot_history: " + (pre + str(ix[0]) + ", " if batched else "") + "step "
                              + str(ix[1]) + " is too far from the robot's position for " + _dtype_str(dtype))
-    return rh, rg, ph, mask, agents, origin
 
 
