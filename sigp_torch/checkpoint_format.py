@@ -43,8 +43,9 @@ CROWD_FIELDS = tuple(f.name for f in dataclasses.fields(CrowdModelConfig))
 
 #: Config fields added after checkpoints were first written, with the value that
 #: reproduces a checkpoint written before them (its config does not name them):
-#: such a model was fitted and measured without re-timed robot bases or escapes.
-LEGACY_CONFIG_VALUES = {"robot_retime": 0, "escape_headings": 0}
+#: such a model was fitted and measured without re-timed robot bases or escapes
+#: (and without the shortening re-timing, ``robot_retime_min``).
+LEGACY_CONFIG_VALUES = {"robot_retime": 0, "escape_headings": 0, "robot_retime_min": 1.0}
 
 
 def stored_config(config: Dict[str, Any], **config_changes: Any) -> SIGPConfig:

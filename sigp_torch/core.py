@@ -22,10 +22,10 @@ from typing import List, NamedTuple, Optional, Tuple
 
 import torch
 
-from .bases import Bases, constant_velocity_estimate_hyper, escape_bases_hyper, escape_moves, evasive_posterior, \
-    expand_flexibility_shared, goal_frame, pedestrian_bases_hyper, robot_bases_hyper
-from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, \
-    sparse_pointwise
+from .bases import Bases, constant_velocity_estimate_hyper, expand_flexibility_shared, goal_frame, \
+    pedestrian_bases_hyper, robot_bases_hyper
+from .fallback_bases import escape_bases_hyper, escape_moves, evasive_posterior
+from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
 from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
 from .select import joint_score, logsumexp_star, select_sampled, star_pick, star_scores
 
@@ -62,7 +62,8 @@ class PlanSettings(NamedTuple):
     ``risk_contact_distance``, ``risk_velocity_std``: the chance constraint's
     contact distance and velocity error (``SIGPConfig``; when they equal
     ``contact_distance`` and 0 its window comes with the overlap);
-    ``escape_headings``, ``escape_velocity`` (m/s): the straight-line fallbacks.
+    ``escape_headings``, ``escape_velocity`` (m/s): the straight-line fallbacks;
+    ``robot_retime_min``: ``SIGPConfig.robot_retime_min``.
     """
 
     dt: float
@@ -92,6 +93,7 @@ class PlanSettings(NamedTuple):
     risk_velocity_std: float
     escape_headings: int
     escape_velocity: float
+    robot_retime_min: float
 
 
 class CoreTerms(NamedTuple):
@@ -125,7 +127,7 @@ def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
                         int(cfg.num_samples), int(cfg.seed), min(steps, int(cfg.horizon)),
                         float(cfg.max_collision_prob), str(cfg.risk_weights), bool(traceable),
                         float(cfg.risk_contact_distance), float(cfg.risk_velocity_std), int(cfg.escape_headings),
-                        float(cfg.escape_speed) * float(cfg.max_speed))
+                        float(cfg.escape_speed) * float(cfg.max_speed), float(cfg.robot_retime_min))
 
 
 # ----------------------------------------------------------------- bases
@@ -158,7 +160,8 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     frame = goal_frame(rh, rg)  # shared by both kinds of bases
     robot = robot_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.max_speed, p.robot_speeds,
                               p.robot_laterals, s.robot_goal_noise, s.robot_via_noise, p.robot_flex,
-                              p.robot_log_flex_prior, s.robot_progress_weight, s.traceable, frame, s.robot_retime)
+                              p.robot_log_flex_prior, s.robot_progress_weight, s.traceable, frame, s.robot_retime,
+                              s.robot_retime_min)
     if not with_evasive:
         return robot
     n_e = p.evasive.shape[0]

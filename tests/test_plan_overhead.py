@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from sigp_torch import SIGPConfig, SIGPPlanner, core
-from sigp_torch.bases import escape_bases_hyper, evasive_bases_hyper, goal_frame
+from sigp_torch.bases import goal_frame
+from sigp_torch.fallback_bases import escape_bases_hyper, evasive_bases_hyper
 from sigp_torch.scenes import random_scene
 from sigp_torch.validate import check_scene
 

@@ -4,7 +4,9 @@ Reference: each intention conditioned alone with ``gp_condition_hyper``
 (checked against scipy in test_posterior.py), its times found by a plain
 Python loop over the rule as documented (target at ``path / v``, ``path`` the
 polyline now -> via -> target; each pass multiplies that time by the mean's
-peak step speed over ``max_speed``, clamped to [1, 4]). Then the property the
+peak step speed over ``max_speed``, clamped to [1, 4], and, with
+``robot_retime_min < 1``, by the peak over ``v`` clamped to
+[``robot_retime_min``, 1]). Then the property the
 re-timing exists for: every basis's mean keeps within ``max_speed`` (from the
 robot's current velocity), where the untimed bases exceed it.
 """
@@ -22,8 +24,9 @@ from sigp_torch.posterior import gp_condition_hyper
 DT, T = 0.4, 12
 
 
-def _one_intention(hyper, hist, goal, vmax, frac, lat, passes, dtype):
-    """Mean ``(T, 2)``, covariance ``(T, T)`` and via log-likelihood of one intention, by the documented rule."""
+def _one_intention(hyper, hist, goal, vmax, frac, lat, passes, dtype, retime_min=1.0):
+    """Mean ``(T, 2)``, covariance ``(T, T)``, via log-likelihood, time to the target and reach of one
+    intention, by the documented rule (``retime_min < 1``: a pass also shortens by ``peak / v``)."""
     m = hist.shape[0]
     cur = hist[-1]
     to_goal = goal - cur
@@ -50,8 +53,8 @@ def _one_intention(hyper, hist, goal, vmax, frac, lat, passes, dtype):
         if it < passes:
             pts = torch.cat((torch.zeros(1, 2, dtype=dtype), mean))
             peak = max(float(torch.linalg.norm(pts[j + 1] - pts[j])) / DT for j in range(T))
-            span = span * min(max(peak / vmax, 1.0), 4.0)
-    return mean + cur, cov, ll
+            span = span * min(max(peak / vmax, 1.0), 4.0) * min(max(peak / v, retime_min), 1.0)
+    return mean + cur, cov, ll, span, reach
 
 
 def _scenes(dtype):
@@ -80,8 +83,8 @@ def test_retimed_bases_equal_each_intention_timed_alone(dtype, passes):
         logliks = []
         for p in range(speeds.shape[0]):
             for q in range(n_q):
-                mean, cov, ll = _one_intention(hyper, hist[b], goal[b], 1.2, float(speeds[p]), float(laterals[q]),
-                                               passes, dtype)
+                mean, cov, ll, _, _ = _one_intention(hyper, hist[b], goal[b], 1.2, float(speeds[p]),
+                                                     float(laterals[q]), passes, dtype)
                 logliks.append(ll + 6.0 * speeds[p])
                 for s in range(n_s):
                     k = (p * n_q + q) * n_s + s
@@ -128,13 +131,17 @@ def test_retimed_bases_keep_within_the_speed_limit(robot_history):
     assert float(peak_new.max()) <= 1.06 * cfg.max_speed
     assert float(torch.quantile(peak_new.reshape(-1), 0.99)) <= 1.04 * cfg.max_speed
     assert float((peak_old > 1.05 * cfg.max_speed).double().mean()) > 0.2  # what the re-timing removes
-    # the straight full-speed basis from full speed keeps its speed: re-timing only slows what exceeds the limit
+    # the straight full-speed basis from full speed keeps its speed: the stretch-only re-timing
+    # (robot_retime_min 1) only slows what exceeds the limit; the default's shortening (of a mean
+    # peaking below its speed) brings it to its speed, within rounding
     straight = torch.tensor([[[0.0, -0.4], [0.0, 0.0]]], dtype=dtype)
-    with torch.no_grad():
-        one = planner.robot_bases(straight[:, -robot_history:], torch.tensor([[0.0, 20.0]], dtype=dtype))
+    stretch_only = SIGPPlanner(SIGPConfig(dtype="float64", robot_history=robot_history, robot_retime_min=1.0))
     q = len(cfg.robot_laterals)
     k = ((len(cfg.robot_speeds) - 1) * q + q // 2) * len(cfg.robot_flex_scales)  # full speed, lateral +0.2 m
-    assert 0.97 <= float(_peak_speed(one.mean, straight[:, -1])[0, k]) <= 1.0 + 1e-9
+    for pl, over in ((stretch_only, 1e-9), (planner, 1e-6)):
+        with torch.no_grad():
+            one = pl.robot_bases(straight[:, -robot_history:], torch.tensor([[0.0, 20.0]], dtype=dtype))
+        assert 0.97 <= float(_peak_speed(one.mean, straight[:, -1])[0, k]) <= 1.0 + over
 
 
 def test_retimed_plan_is_finite_with_gradients():
@@ -153,3 +160,68 @@ def test_retime_field_is_checked():
     with pytest.raises(ValueError, match="robot_retime"):
         SIGPConfig(robot_retime=-1)
     assert SIGPConfig(robot_retime=0).robot_retime == 0
+
+
+@pytest.mark.parametrize("retime_min", [1.0, 0.5])
+def test_shortened_times_equal_each_intention_alone(retime_min):
+    """``retime_min < 1`` (a pass also shortens by ``peak / v``) against the per-intention rule."""
+    dtype = torch.float64
+    hyper = TimeKernel().to(dtype).hyper().detach()
+    hist, goal = _scenes(dtype)
+    speeds = torch.tensor([0.25, 0.5, 1.0], dtype=dtype)
+    laterals = torch.tensor([-2.5, 0.0, 0.7, 3.0], dtype=dtype)
+    flex = torch.tensor([0.25], dtype=dtype)
+    lfp = torch.zeros(1, dtype=dtype)
+    got = robot_bases_hyper(hyper, hist, goal, DT, T, 1.2, speeds, laterals, 0.1, 0.3, flex, lfp, 6.0,
+                            retime=2, retime_min=retime_min)
+    n_q = laterals.shape[0]
+    for b in range(hist.shape[0]):
+        logliks = []
+        for p in range(speeds.shape[0]):
+            for q in range(n_q):
+                mean, cov, ll, _, _ = _one_intention(hyper, hist[b], goal[b], 1.2, float(speeds[p]),
+                                                     float(laterals[q]), 2, dtype, retime_min)
+                logliks.append(ll + 6.0 * speeds[p])
+                torch.testing.assert_close(got.mean[b, p * n_q + q], mean, rtol=1e-9, atol=1e-9)
+                torch.testing.assert_close(got.cov[b, p * n_q + q], cov * flex[0], rtol=1e-9, atol=1e-9)
+        torch.testing.assert_close(got.intent_loglik[b], torch.stack(logliks), rtol=1e-9, atol=1e-9)
+
+
+def test_shortened_times_keep_speed_into_the_goal():
+    """``robot_retime_min < 1``: a full-speed basis 0.6 m from the goal leaves at
+    (nearly) full speed where the stretch-only re-timing slows to about 0.8 m/s,
+    and the means stay within the speed limit."""
+    hist = torch.zeros(1, 1, 2, dtype=torch.float64)
+    goal = torch.tensor([[0.6, 0.0]], dtype=torch.float64)
+    first = []
+    assert SIGPConfig().robot_retime_min == 0.5
+    for rmin in (1.0, 0.5):
+        planner = SIGPPlanner(SIGPConfig(dtype="float64", robot_retime_min=rmin))
+        with torch.no_grad():
+            b = planner.robot_bases(hist, goal)
+        q = len(planner.config.robot_laterals)
+        k = (len(planner.config.robot_speeds) - 1) * q + q // 2  # full speed, lateral +0.2 m
+        first.append(float(b.mean[0, k, 0].norm()) / DT)
+        assert float(_peak_speed(b.mean, hist[:, -1]).max()) <= 1.06
+    assert first[0] < 0.85 and first[1] > 0.93
+
+
+def test_retime_min_field_is_checked():
+    for bad in (0.0, 1.5, -0.2):
+        with pytest.raises(ValueError, match="robot_retime_min"):
+            SIGPConfig(robot_retime_min=bad)
+    assert SIGPConfig(robot_retime_min=1.0).robot_retime_min == 1.0
+
+
+def test_shortened_plan_at_the_goal_is_finite_with_gradients():
+    """The shortening can bring a time below one step (at the goal every mean is a stop,
+    its peak 0): the plan and its gradients stay finite."""
+    planner = SIGPPlanner(SIGPConfig(dtype="float64", robot_retime_min=0.5))
+    rh = torch.tensor([[0.0, 0.0]], dtype=torch.float64, requires_grad=True)
+    peds = torch.tensor([[[1.0, 2.0 - 0.4 * j] for j in range(8)]], dtype=torch.float64, requires_grad=True)
+    for g in (torch.tensor([0.0, 0.0], dtype=torch.float64, requires_grad=True),
+              torch.tensor([0.0, 0.5], dtype=torch.float64, requires_grad=True)):
+        out = planner.soft_plan(rh, g, peds, temperature=0.5)
+        grads = torch.autograd.grad(out.velocity.sum() + out.log_normaliser, [rh, g, peds], allow_unused=True)
+        assert all(x is None or bool(torch.isfinite(x).all()) for x in grads)
+        assert bool(torch.isfinite(out.velocity).all())
