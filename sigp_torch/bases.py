@@ -21,6 +21,7 @@ from torch import nn
 from .kernels import TimeKernel
 from .numerics import as_dtype, eps, safe_norm
 from .posterior import gp_condition_shared
+from .track_noise import track_noise_var
 
 
 class Bases(NamedTuple):
@@ -151,18 +152,29 @@ class HeuristicProposer(nn.Module):
         return goals, log_prior
 
 
+def ped_noise_var(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor,
+                  track_noise: float = 0.0) -> torch.Tensor:
+    """Noise variance of each pedestrian's observations ``(..., n, m)``: the kernel's,
+    plus ``track_noise`` times the agent's own ``track_noise.track_noise_var`` if > 0."""
+    noise = as_dtype(hyper[3], history.dtype).expand(mask.shape)
+    if track_noise > 0.0:
+        noise = noise + track_noise * track_noise_var(history, mask).unsqueeze(-1)
+    return noise
+
+
 def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor, dt: float,
-                                     horizon: int, traceable: bool = False) -> Tuple[torch.Tensor, torch.Tensor]:
+                                     horizon: int, traceable: bool = False,
+                                     track_noise: float = 0.0) -> Tuple[torch.Tensor, torch.Tensor]:
     """No-goal GP posterior mean now and at the horizon: ``(..., n, 2)`` each (world frame).
 
-    ``hyper (4,)`` is ``TimeKernel.hyper()``."""
+    ``hyper (4,)`` is ``TimeKernel.hyper()``; ``track_noise``: ``ped_noise_var``."""
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
     ref = last_observed(history, mask)
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
-    noise = as_dtype(hyper[3], dtype).expand(mask.shape)
+    noise = ped_noise_var(hyper, history, mask, track_noise)
     t_two = torch.stack((t_hist[-1], t_fut[-1]))
     free_mean, _, _ = gp_condition_shared(hyper, t_hist, (history - ref.unsqueeze(-2)).unsqueeze(-3), noise, mask,
                                           None, t_two, traceable, False)
@@ -172,7 +184,8 @@ def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor,
 def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor,
                      dt: float, horizon: int, goals: torch.Tensor, goal_noise: float,
                      flex: torch.Tensor, log_flex_prior: torch.Tensor,
-                     log_intent_prior: Optional[torch.Tensor] = None, traceable: bool = False) -> Bases:
+                     log_intent_prior: Optional[torch.Tensor] = None, traceable: bool = False,
+                     track_noise: float = 0.0) -> Bases:
     """Bases of pedestrians from their masked histories and goal proposals.
 
     Args:
@@ -185,6 +198,7 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
         flex: ``(S,)`` flexibility scales; log_flex_prior ``(S,)``.
         log_intent_prior: optional ``(..., n, I)`` log-prior of each goal,
             added to the history likelihood.
+        track_noise: weight of the agents' own noise estimate (``ped_noise_var``).
 
     Returns:
         ``Bases`` with ``(..., n, K, T, 2)`` means, ``K = I * S``; the weight of
@@ -204,7 +218,7 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     y_cond = torch.cat(((goals - ref.unsqueeze(-2)).unsqueeze(-2),
                         centred.unsqueeze(-3).expand(lead + [n_int, m, 2])), -2)  # shape: (..., n, I, C, 2)
     goal_var = torch.full(lead + [1], goal_noise * goal_noise, dtype=dtype, device=dev)
-    n_cond = torch.cat((goal_var, as_dtype(hyper[3], dtype).expand(mask.shape)), -1)  # shape: (..., n, C)
+    n_cond = torch.cat((goal_var, ped_noise_var(hyper, history, mask, track_noise)), -1)  # shape: (..., n, C)
     c_mask = torch.cat((torch.ones(lead + [1], dtype=torch.bool, device=dev), mask), -1)
     weighted = torch.arange(m + 1, device=dev) > 0  # the history: log p(history | goal)
     mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, c_mask, weighted, t_fut, traceable)

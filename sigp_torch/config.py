@@ -28,6 +28,7 @@ class CrowdModelConfig:
         (0.5, 0.0, -3.0), (0.75, 0.0, -1.5), (1.3, 0.0, -3.0))
     ped_flex_scales: Tuple[float, ...] = (0.1, 0.3)
     ped_goal_noise: float = 0.5
+    ped_track_noise: float = 0.0
 
     def __post_init__(self) -> None:
         _check_types(self)
@@ -139,6 +140,10 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             1: a 1-sigma tube of 0.08 m at 1.6 s where 0.25 with the velocity
             gave 0.11 m; 0.16, the same width, was no better).
         ped_goal_noise: std (m) of a pedestrian's goal pseudo-observation.
+        ped_track_noise: weight ``w >= 0`` of a pedestrian's own noise estimate:
+            its observations' noise variance is the kernel's plus ``w`` times the
+            residual variance of a quadratic fit to its observed history
+            (``track_noise.track_noise_var``); 0 (the default): the kernel's alone.
         robot_speeds: fractions of ``max_speed`` (> 0: no standing-still basis,
             which brings back the freezing robot, SIGP.md section 9).
         robot_laterals: lateral via-point offsets (m).
@@ -220,7 +225,7 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
         for name in ("dt", "max_speed", "ped_goal_noise", "robot_goal_noise", "robot_via_noise", "interaction_weight"):
             if not getattr(self, name) > 0:
                 bad(name, "must be > 0")
-        for name in ("robot_radius", "ped_radius", "safety_margin"):
+        for name in ("robot_radius", "ped_radius", "safety_margin", "ped_track_noise"):
             if not getattr(self, name) >= 0:
                 bad(name, "must be >= 0")
         for name in ("horizon", "history", "robot_history", "num_samples", "max_enumeration", "overlap_substeps"):

@@ -27,73 +27,8 @@ from .bases import Bases, constant_velocity_estimate_hyper, expand_flexibility_s
 from .fallback_bases import escape_bases_hyper, escape_moves, evasive_posterior
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
 from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
+from .plan_settings import PlannerParams, PlanSettings, settings_from_config  # noqa: F401 (re-exported)
 from .select import joint_score, logsumexp_star, select_sampled, star_pick, star_scores
-
-
-class PlannerParams(NamedTuple):
-    """The tensors of a planner.
-
-    robot_hyper, ped_hyper ``(4,)`` (``TimeKernel.hyper()``); robot_flex
-    ``(S_r,)``, ped_flex ``(S,)`` flexibility scales and their log-priors
-    ``robot_log_flex_prior (S_r,)``, ``ped_log_flex_prior (S,)``;
-    robot_speeds ``(P,)``, robot_laterals ``(Q,)``; evasive ``(E, 3)`` rows
-    ``(forward m, left m, time s)`` of the fallback moves; table: the
-    non-collision table (``overlap.noncollision_table``; any tensor when the
-    method is ``"exact"``).
-    """
-
-    robot_hyper: torch.Tensor
-    ped_hyper: torch.Tensor
-    robot_flex: torch.Tensor
-    ped_flex: torch.Tensor
-    robot_log_flex_prior: torch.Tensor
-    ped_log_flex_prior: torch.Tensor
-    robot_speeds: torch.Tensor
-    robot_laterals: torch.Tensor
-    evasive: torch.Tensor
-    table: torch.Tensor
-
-
-class PlanSettings(NamedTuple):
-    """The scalars of ``SIGPConfig`` the core reads (``settings_from_config``).
-
-    ``safety_steps``: planner steps covered by the chance constraint (0: off);
-    ``traceable``: no Python branch on tensor values (for ``torch.export``);
-    ``risk_contact_distance``, ``risk_velocity_std``: the chance constraint's
-    contact distance and velocity error (``SIGPConfig``; when they equal
-    ``contact_distance`` and 0 its window comes with the overlap);
-    ``escape_headings``, ``escape_velocity`` (m/s): the straight-line fallbacks;
-    ``robot_retime_min``: ``SIGPConfig.robot_retime_min``.
-    """
-
-    dt: float
-    horizon: int
-    history: int
-    robot_history: int
-    max_speed: float
-    ped_goal_noise: float
-    robot_goal_noise: float
-    robot_via_noise: float
-    robot_progress_weight: float
-    robot_retime: int
-    contact_distance: float
-    ped_contact_distance: float
-    overlap: str
-    pointwise_method: str
-    overlap_substeps: int
-    interaction_weight: float
-    selection: str
-    num_samples: int
-    seed: int
-    safety_steps: int
-    max_collision_prob: float
-    risk_weights: str
-    traceable: bool
-    risk_contact_distance: float
-    risk_velocity_std: float
-    escape_headings: int
-    escape_velocity: float
-    robot_retime_min: float
 
 
 class CoreTerms(NamedTuple):
@@ -115,21 +50,6 @@ class CoreTerms(NamedTuple):
     num_regular: int
 
 
-def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
-    """``PlanSettings`` of a ``SIGPConfig`` (plain Python, not scripted)."""
-    steps = int(round(float(cfg.safety_horizon) / float(cfg.dt) + 1e-9))
-    return PlanSettings(float(cfg.dt), int(cfg.horizon), int(cfg.history), int(cfg.robot_history),
-                        float(cfg.max_speed), float(cfg.ped_goal_noise), float(cfg.robot_goal_noise),
-                        float(cfg.robot_via_noise), float(cfg.robot_progress_weight), int(cfg.robot_retime),
-                        float(cfg.contact_distance),
-                        float(2.0 * cfg.ped_radius), str(cfg.overlap), str(cfg.pointwise_method),
-                        int(cfg.overlap_substeps), float(cfg.interaction_weight), str(cfg.selection),
-                        int(cfg.num_samples), int(cfg.seed), min(steps, int(cfg.horizon)),
-                        float(cfg.max_collision_prob), str(cfg.risk_weights), bool(traceable),
-                        float(cfg.risk_contact_distance), float(cfg.risk_velocity_std), int(cfg.escape_headings),
-                        float(cfg.escape_speed) * float(cfg.max_speed), float(cfg.robot_retime_min))
-
-
 # ----------------------------------------------------------------- bases
 def pedestrian_inputs(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: torch.Tensor
                       ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -140,7 +60,8 @@ def pedestrian_inputs(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: t
     ph = ph[..., ph.shape[-2] - m:, :]
     pm = pm[..., pm.shape[-1] - m:]
     valid = pm.any(-1)  # shape: (B, n)
-    current, endpoint = constant_velocity_estimate_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, s.traceable)
+    current, endpoint = constant_velocity_estimate_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, s.traceable,
+                                                         s.ped_track_noise)
     return ph, pm, valid, current, endpoint
 
 
@@ -149,7 +70,7 @@ def pedestrian_bases(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: to
     """Pedestrian bases ``(B, n, K, ...)`` from ``pedestrian_inputs``' history and mask
     and the proposer's ``goals (B, n, I, 2)`` and ``log_prior (B, n, I)``."""
     return pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
-                                  p.ped_log_flex_prior, log_prior, s.traceable)
+                                  p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise)
 
 
 def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor,

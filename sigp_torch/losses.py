@@ -61,12 +61,14 @@ def anchor_regression(planner: nn.Module, positions: torch.Tensor, mask: torch.T
     hmask = mask[..., obs_len - m:obs_len] & agent_mask.unsqueeze(-1)  # shape: (B, A, m)
     hist = positions[:, :, obs_len - m:obs_len] * hmask.unsqueeze(-1).to(positions.dtype)
     hyper = planner.ped_kernel.hyper().detach()
-    current, endpoint = constant_velocity_estimate_hyper(hyper, hist, hmask, cfg.dt, cfg.horizon)
+    current, endpoint = constant_velocity_estimate_hyper(hyper, hist, hmask, cfg.dt, cfg.horizon,
+                                                         track_noise=cfg.ped_track_noise)
     a = int(planner.proposer.anchor_index)
     goals, log_prior = planner.proposer(hist, hmask, current, endpoint)
     flex = planner.ped_flex()[:1].detach()
     bases = pedestrian_bases_hyper(hyper, hist, hmask, cfg.dt, cfg.horizon, goals[..., a:a + 1, :],
-                                   cfg.ped_goal_noise, flex, torch.zeros_like(flex), log_prior[..., a:a + 1])
+                                   cfg.ped_goal_noise, flex, torch.zeros_like(flex), log_prior[..., a:a + 1],
+                                   track_noise=cfg.ped_track_noise)
     d = bases.mean[..., 0, :, :] - positions[:, :, obs_len:]  # shape: (B, A, T, 2)
     err = torch.sqrt((d * d).sum(-1) + 1e-12)
     score = 0.5 * (err.mean(-1) + err[..., -1])  # shape: (B, A)

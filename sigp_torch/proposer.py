@@ -116,14 +116,21 @@ class LearnedProposer(nn.Module):
             the network sees a faster walker (or a recording whose time step
             is longer than labelled, like ETH's) as it sees a slower one;
             goal ``i`` is then ``dist * (a0_i + a_i) + s * b_i``.
+        prior_temperature: the log-prior logits are multiplied by it before the
+            softmax: 1 (the default) the learned priors, 0 flat, in between
+            shrunk toward flat (``training.prior_temperature`` picks it on the
+            validation split after training; it is not trained).
     """
 
     def __init__(self, num_intents: int = 20, hidden: int = 128, depth: int = 2, history: int = 8,
                  social: bool = True, social_hidden: int = 32, social_range: float = 6.0,
-                 horizon_s: float = 4.8, speed_normalised: bool = False) -> None:
+                 horizon_s: float = 4.8, speed_normalised: bool = False, prior_temperature: float = 1.0) -> None:
         super().__init__()
         if num_intents < 1 or hidden < 1 or depth < 1 or history < 1:
             raise ValueError("LearnedProposer: num_intents, hidden, depth and history must be >= 1")
+        if not prior_temperature >= 0.0:
+            raise ValueError(f"LearnedProposer: prior_temperature must be >= 0, got {prior_temperature}")
+        self.prior_temperature = float(prior_temperature)
         self.num_intents = int(num_intents)
         self.history = int(history)
         self.social = bool(social)
@@ -134,6 +141,8 @@ class LearnedProposer(nn.Module):
                             "history": int(history), "social": bool(social), "social_hidden": int(social_hidden),
                             "social_range": float(social_range), "horizon_s": float(horizon_s),
                             "speed_normalised": bool(speed_normalised)}
+        if self.prior_temperature != 1.0:  # checkpoints of the default read as before
+            self.spec_kwargs["prior_temperature"] = self.prior_temperature
         n_in = 3 * self.history + 2
         if self.social:
             self.social_net = nn.Sequential(nn.Linear(6, social_hidden), nn.SiLU(),
@@ -161,7 +170,8 @@ class LearnedProposer(nn.Module):
     SIZE_LIMITS = {"num_intents": 512, "hidden": 4096, "depth": 32, "history": 128, "social_hidden": 1024}
     #: The constructor's arguments and their types.
     KWARG_TYPES = {"num_intents": int, "hidden": int, "depth": int, "history": int, "social": bool,
-                   "social_hidden": int, "social_range": float, "horizon_s": float, "speed_normalised": bool}
+                   "social_hidden": int, "social_range": float, "horizon_s": float, "speed_normalised": bool,
+                   "prior_temperature": float}
 
     @staticmethod
     def state_shapes(**kwargs) -> Dict[str, Tuple[int, ...]]:
@@ -183,6 +193,15 @@ class LearnedProposer(nn.Module):
         shapes["head.weight"] = (5 * int(full["num_intents"]), hidden)
         shapes["head.bias"] = (5 * int(full["num_intents"]),)
         return shapes
+
+    def set_prior_temperature(self, temperature: float) -> None:
+        """Set ``prior_temperature`` (saved with the proposer's spec)."""
+        if not temperature >= 0.0:
+            raise ValueError(f"LearnedProposer: prior_temperature must be >= 0, got {temperature}")
+        self.prior_temperature = float(temperature)
+        self.spec_kwargs.pop("prior_temperature", None)
+        if self.prior_temperature != 1.0:
+            self.spec_kwargs["prior_temperature"] = self.prior_temperature
 
     def spec(self) -> Dict[str, object]:
         """Plain description (for checkpoints): ``{"name": "learned", "kwargs": {...}}``."""
@@ -261,7 +280,10 @@ class LearnedProposer(nn.Module):
         if self.detach_anchor:
             a = self.anchor_index
             goals = torch.cat((goals[..., :a, :], goals[..., a:a + 1, :].detach(), goals[..., a + 1:, :]), -2)
-        log_prior = torch.log_softmax(out[..., 4], -1)
+        logits = out[..., 4]
+        if self.prior_temperature != 1.0:
+            logits = logits * self.prior_temperature
+        log_prior = torch.log_softmax(logits, -1)
         return goals, log_prior
 
 

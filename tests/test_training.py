@@ -153,3 +153,18 @@ def test_fixed_noise_config_holds_the_heuristic_noise(tmp_path):
     trained = load_planner(export)
     assert float(trained.ped_kernel.noise_var()) == pytest.approx(float(fresh.ped_kernel.noise_var()), abs=1e-12)
     assert float(trained.ped_kernel.acceleration()) != pytest.approx(float(fresh.ped_kernel.acceleration()), abs=1e-9)
+
+
+def test_track_noise_config_trains_and_exports_the_per_agent_noise(tmp_path):
+    from training.cli import main
+
+    # the recipe file merges into the fold's planner config (lists replace, dicts merge)
+    lodo = _cli([a for f in ("base", "multisite", "lodo/gc", "track_noise")
+                 for a in ("--config", str(CONFIGS / f"{f}.yaml"))])
+    cfg = lodo.model.planner.config
+    assert cfg.ped_track_noise == 1.0 and cfg.robot_history == 2 and cfg.ped_flex_scales == (0.5, 2.0)
+    export = tmp_path / "t.pt"
+    args = ["--config", str(TINY), "--config", str(CONFIGS / "track_noise.yaml"), *_overrides(tmp_path, export)]
+    main(args=["fit", *args, "--trainer.max_epochs=1"])
+    trained = load_planner(export)
+    assert trained.config.ped_track_noise == 1.0
