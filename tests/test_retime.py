@@ -132,13 +132,14 @@ def test_retimed_bases_keep_within_the_speed_limit(robot_history):
     assert float(torch.quantile(peak_new.reshape(-1), 0.99)) <= 1.04 * cfg.max_speed
     assert float((peak_old > 1.05 * cfg.max_speed).double().mean()) > 0.2  # what the re-timing removes
     # the straight full-speed basis from full speed keeps its speed: the stretch-only re-timing
-    # (robot_retime_min 1) only slows what exceeds the limit; the default's shortening (of a mean
-    # peaking below its speed) brings it to its speed, within rounding
+    # (robot_retime_min 1, the default) only slows what exceeds the limit; the shortening (0.5, of a
+    # mean peaking below its speed) brings it to its speed, within rounding
     straight = torch.tensor([[[0.0, -0.4], [0.0, 0.0]]], dtype=dtype)
     stretch_only = SIGPPlanner(SIGPConfig(dtype="float64", robot_history=robot_history, robot_retime_min=1.0))
+    shortening = SIGPPlanner(SIGPConfig(dtype="float64", robot_history=robot_history, robot_retime_min=0.5))
     q = len(cfg.robot_laterals)
     k = ((len(cfg.robot_speeds) - 1) * q + q // 2) * len(cfg.robot_flex_scales)  # full speed, lateral +0.2 m
-    for pl, over in ((stretch_only, 1e-9), (planner, 1e-6)):
+    for pl, over in ((stretch_only, 1e-9), (shortening, 1e-6)):
         with torch.no_grad():
             one = pl.robot_bases(straight[:, -robot_history:], torch.tensor([[0.0, 20.0]], dtype=dtype))
         assert 0.97 <= float(_peak_speed(one.mean, straight[:, -1])[0, k]) <= 1.0 + over
@@ -194,7 +195,7 @@ def test_shortened_times_keep_speed_into_the_goal():
     hist = torch.zeros(1, 1, 2, dtype=torch.float64)
     goal = torch.tensor([[0.6, 0.0]], dtype=torch.float64)
     first = []
-    assert SIGPConfig().robot_retime_min == 0.5
+    assert SIGPConfig().robot_retime_min == 1.0
     for rmin in (1.0, 0.5):
         planner = SIGPPlanner(SIGPConfig(dtype="float64", robot_retime_min=rmin))
         with torch.no_grad():
