@@ -22,9 +22,9 @@ from typing import List, NamedTuple, Optional, Tuple
 
 import torch
 
-from .bases import Bases, constant_velocity_estimate_hyper, expand_flexibility_shared, goal_frame, \
+from .bases import Bases, constant_velocity_estimate_hyper, goal_frame, \
     pedestrian_bases_hyper, robot_bases_hyper
-from .fallback_bases import escape_bases_hyper, escape_moves, evasive_posterior
+from .fallback_bases import escape_bases_hyper, escape_moves, evasive_bases_of, evasive_posterior
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
 from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
 from .plan_settings import PlannerParams, PlanSettings, settings_from_config  # noqa: F401 (re-exported)
@@ -99,9 +99,7 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
             esc_cov = cov[..., n_e:, :, :]
             mean = mean[..., :n_e, :, :]
             cov = cov[..., :n_e, :, :]
-        parts.append(expand_flexibility_shared(mean, cov, torch.zeros(mean.shape[:-2], dtype=mean.dtype,
-                                                                      device=mean.device),
-                                               p.robot_flex, p.robot_log_flex_prior))  # as evasive_bases_hyper
+        parts.append(evasive_bases_of(mean, cov, p.robot_flex, p.robot_log_flex_prior))
     if s.escape_headings > 0:
         parts.append(escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings,
                                         s.escape_velocity, s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior,

@@ -40,6 +40,13 @@ def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.
     if frame is None:
         frame = goal_frame(history, goal)
     mean, cov = evasive_posterior(hyper, history, dt, horizon, moves, goal_noise, traceable, frame)
+    return evasive_bases_of(mean, cov, flex, log_flex_prior)
+
+
+def evasive_bases_of(mean: torch.Tensor, cov: torch.Tensor, flex: torch.Tensor, log_flex_prior: torch.Tensor
+                     ) -> Bases:
+    """The evasive bases of ``evasive_posterior``'s ``mean (..., E, T, 2)`` and ``cov (..., E, T, T)``:
+    expanded over the flexibility scales, log-weight the flexibility prior only."""
     loglik = torch.zeros(mean.shape[:-2], dtype=mean.dtype, device=mean.device)
     return expand_flexibility_shared(mean, cov, loglik, flex, log_flex_prior)
 
