@@ -163,20 +163,22 @@ def ped_noise_var(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor
 
 
 def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor, dt: float,
-                                     horizon: int, traceable: bool = False,
-                                     track_noise: float = 0.0) -> Tuple[torch.Tensor, torch.Tensor]:
+                                     horizon: int, traceable: bool = False, track_noise: float = 0.0,
+                                     noise: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
     """No-goal GP posterior mean now and at the horizon: ``(..., n, 2)`` each (world frame).
 
-    ``hyper (4,)`` is ``TimeKernel.hyper()``; ``track_noise``: ``ped_noise_var``."""
+    ``hyper (4,)`` is ``TimeKernel.hyper()``; ``track_noise``: ``ped_noise_var``;
+    ``noise (..., n, m)``: that ``ped_noise_var``, when the caller has it already
+    (the core computes it once per plan for this and ``pedestrian_bases_hyper``)."""
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
     ref = last_observed(history, mask)
     t_hist = history_times(m, dt, dtype, dev)
     t_fut = future_times(m, horizon, dt, dtype, dev)
-    noise = ped_noise_var(hyper, history, mask, track_noise)
+    obs_noise = ped_noise_var(hyper, history, mask, track_noise) if noise is None else noise
     t_two = torch.stack((t_hist[-1], t_fut[-1]))
-    free_mean, _, _ = gp_condition_shared(hyper, t_hist, (history - ref.unsqueeze(-2)).unsqueeze(-3), noise, mask,
+    free_mean, _, _ = gp_condition_shared(hyper, t_hist, (history - ref.unsqueeze(-2)).unsqueeze(-3), obs_noise, mask,
                                           None, t_two, traceable, False)
     return free_mean[..., 0, 0, :] + ref, free_mean[..., 0, 1, :] + ref
 
@@ -185,7 +187,7 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
                      dt: float, horizon: int, goals: torch.Tensor, goal_noise: float,
                      flex: torch.Tensor, log_flex_prior: torch.Tensor,
                      log_intent_prior: Optional[torch.Tensor] = None, traceable: bool = False,
-                     track_noise: float = 0.0) -> Bases:
+                     track_noise: float = 0.0, noise: Optional[torch.Tensor] = None) -> Bases:
     """Bases of pedestrians from their masked histories and goal proposals.
 
     Args:
@@ -199,6 +201,8 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
         log_intent_prior: optional ``(..., n, I)`` log-prior of each goal,
             added to the history likelihood.
         track_noise: weight of the agents' own noise estimate (``ped_noise_var``).
+        noise: ``(..., n, m)`` that ``ped_noise_var`` when the caller has it
+            already (``None``: computed here from ``track_noise``).
 
     Returns:
         ``Bases`` with ``(..., n, K, T, 2)`` means, ``K = I * S``; the weight of
@@ -218,7 +222,8 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     y_cond = torch.cat(((goals - ref.unsqueeze(-2)).unsqueeze(-2),
                         centred.unsqueeze(-3).expand(lead + [n_int, m, 2])), -2)  # shape: (..., n, I, C, 2)
     goal_var = torch.full(lead + [1], goal_noise * goal_noise, dtype=dtype, device=dev)
-    n_cond = torch.cat((goal_var, ped_noise_var(hyper, history, mask, track_noise)), -1)  # shape: (..., n, C)
+    obs_noise = ped_noise_var(hyper, history, mask, track_noise) if noise is None else noise
+    n_cond = torch.cat((goal_var, obs_noise), -1)  # shape: (..., n, C)
     c_mask = torch.cat((torch.ones(lead + [1], dtype=torch.bool, device=dev), mask), -1)
     weighted = torch.arange(m + 1, device=dev) > 0  # the history: log p(history | goal)
     mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, c_mask, weighted, t_fut, traceable)

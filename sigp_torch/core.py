@@ -9,9 +9,9 @@ output of ``validate.check_tensors`` (masked entries zeroed).
 Data flow (one call each, the proposer called in between by the owner of the
 proposer module, since TorchScript cannot pass a module to a function)::
 
-    ph, pm, valid, current, endpoint = pedestrian_inputs(p, s, ph, pm)
+    ph, pm, noise, valid, current, endpoint = pedestrian_inputs(p, s, ph, pm)
     goals, log_prior = proposer(ph, pm, current, endpoint)
-    terms = joint_terms(p, s, rh, rg, ph, pm, valid, goals, log_prior, True, True)
+    terms = joint_terms(p, s, rh, rg, ph, pm, noise, valid, goals, log_prior, True, True)
     vel, mean, var, l, k, score, log_z, feasible, risk = select_plan(s, rh, terms, generator)
 
 ``PlannerParams`` holds every learned or tabulated tensor (differentiable when
@@ -23,7 +23,7 @@ from typing import List, NamedTuple, Optional, Tuple
 import torch
 
 from .bases import Bases, constant_velocity_estimate_hyper, goal_frame, \
-    pedestrian_bases_hyper, robot_bases_hyper
+    ped_noise_var, pedestrian_bases_hyper, robot_bases_hyper
 from .fallback_bases import escape_bases_hyper, escape_moves, evasive_bases_of, evasive_posterior
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
 from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
@@ -52,25 +52,29 @@ class CoreTerms(NamedTuple):
 
 # ----------------------------------------------------------------- bases
 def pedestrian_inputs(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: torch.Tensor
-                      ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The last ``history`` steps of ``ph (B, n, m, 2)``, ``pm (B, n, m)``, the
+                      ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The last ``history`` steps of ``ph (B, n, m, 2)``, ``pm (B, n, m)``, the noise
+    variances of those observations ``noise (B, n, m)`` (``bases.ped_noise_var``: the
+    kernel's plus, with ``ped_track_noise > 0``, each agent's own track-noise estimate;
+    computed once here, used by the constant-velocity estimate and the bases), the
     observed pedestrians ``valid (B, n)`` and the constant-velocity position now
     and at the horizon ``(B, n, 2)`` each (the proposer's inputs)."""
     m = min(s.history, ph.shape[-2])
     ph = ph[..., ph.shape[-2] - m:, :]
     pm = pm[..., pm.shape[-1] - m:]
     valid = pm.any(-1)  # shape: (B, n)
+    noise = ped_noise_var(p.ped_hyper, ph, pm, s.ped_track_noise)
     current, endpoint = constant_velocity_estimate_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, s.traceable,
-                                                         s.ped_track_noise)
-    return ph, pm, valid, current, endpoint
+                                                         s.ped_track_noise, noise)
+    return ph, pm, noise, valid, current, endpoint
 
 
-def pedestrian_bases(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: torch.Tensor, goals: torch.Tensor,
-                     log_prior: torch.Tensor) -> Bases:
-    """Pedestrian bases ``(B, n, K, ...)`` from ``pedestrian_inputs``' history and mask
-    and the proposer's ``goals (B, n, I, 2)`` and ``log_prior (B, n, I)``."""
+def pedestrian_bases(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: torch.Tensor, noise: torch.Tensor,
+                     goals: torch.Tensor, log_prior: torch.Tensor) -> Bases:
+    """Pedestrian bases ``(B, n, K, ...)`` from ``pedestrian_inputs``' history, mask and
+    noise and the proposer's ``goals (B, n, I, 2)`` and ``log_prior (B, n, I)``."""
     return pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
-                                  p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise)
+                                  p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise, noise)
 
 
 def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor,
@@ -216,13 +220,14 @@ def crowd_crowd_overlap(p: PlannerParams, s: PlanSettings, peds: Bases) -> torch
 
 
 def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor,
-                pm: torch.Tensor, valid: torch.Tensor, goals: torch.Tensor, log_prior: torch.Tensor,
-                with_evasive: bool, interaction: bool) -> CoreTerms:
-    """Robot bases, pedestrian bases (from the proposer's ``goals (B, n, I, 2)``
+                pm: torch.Tensor, noise: torch.Tensor, valid: torch.Tensor, goals: torch.Tensor,
+                log_prior: torch.Tensor, with_evasive: bool, interaction: bool) -> CoreTerms:
+    """Robot bases, pedestrian bases (``pedestrian_inputs``' ``ph``, ``pm``, ``noise``;
+    from the proposer's ``goals (B, n, I, 2)``
     and ``log_prior (B, n, I)``), ``beta log Lambda`` and the contact
     probabilities of the safety window; ``interaction=False`` gives zeros."""
     robot = robot_bases_all(p, s, rh, rg, with_evasive)
-    peds = pedestrian_bases(p, s, ph, pm, goals, log_prior)
+    peds = pedestrian_bases(p, s, ph, pm, noise, goals, log_prior)
     num_regular = p.robot_speeds.shape[0] * p.robot_laterals.shape[0] * p.robot_flex.shape[0]
     if interaction:
         lam, contact = robot_crowd_overlap(p, s, robot, peds, valid, s.safety_steps)

@@ -69,7 +69,6 @@ an attribute of the same name (tuples as lists; ``dt``, ``horizon``,
 ``contact_distance``, ``num_robot_bases``, ``num_ped_bases`` and
 ``config_json`` (``SIGPConfig.to_dict()`` as JSON).
 """
-import argparse
 import copy
 import dataclasses
 import json
@@ -77,13 +76,13 @@ import os
 import sys
 import tempfile
 import time
-from typing import List, Optional, Tuple
+from typing import Optional, Tuple
 
 import torch
 from torch import nn
 
 from . import core, export_aoti, export_passes
-from .config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
+from .config import OVERLAP_MODES, POINTWISE_METHODS, SIGPConfig
 from .robots import robot_command
 from .validate import _vals_str, check_tensors
 
@@ -171,9 +170,9 @@ class _PlannerCore(nn.Module):
         """The core's plan of checked ``(B, ...)`` inputs."""
         p = self._params()
         s = self._settings()
-        ph, pm, valid, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
+        ph, pm, noise, valid, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
-        terms = core.joint_terms(p, s, rh, rg, ph, pm, valid, goals, log_prior, True, True)
+        terms = core.joint_terms(p, s, rh, rg, ph, pm, noise, valid, goals, log_prior, True, True)
         gen: Optional[torch.Generator] = None
         if s.selection == "sampled":
             # stateless: a generator seeded with ``seed`` on every call (the
@@ -404,34 +403,6 @@ def load_planner_for_export(checkpoint: Optional[str] = "default", robot: Option
     return SIGPPlanner.for_robot(robot, checkpoint=ckpt)
 
 
-def _configure(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("--checkpoint", default="default",
-                        help="crowd model: a checkpoint file, 'default' (the shipped one, the default) or 'none' "
-                             "(heuristic priors)")
-    parser.add_argument("--robot", default=None, metavar="PROFILE",
-                        help="robot profile: a shipped name (configs/robots: default, differential_drive, "
-                             "large_omni) or a YAML file; default: the default robot")
-    parser.add_argument("--out", help="output file (.pt for torchscript, .pt2 for export and aoti)")
-    parser.add_argument("--format", choices=FORMATS, default="torchscript")
-    parser.add_argument("--overlap", choices=OVERLAP_MODES, help="override the checkpoint's overlap mode")
-    parser.add_argument("--pointwise-method", dest="pointwise_method", choices=POINTWISE_METHODS)
-    parser.add_argument("--selection", choices=SELECTION_MODES, help="override the checkpoint's selection mode")
-    parser.add_argument("--parity", type=int, metavar="N", default=0,
-                        help="check the exported module against SIGPPlanner.plan on N random scenes")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the parity scenes")
-    parser.add_argument("--max-peds", dest="max_peds", type=int, default=40, help="parity scenes: n in [0, max]")
-    parser.add_argument("--json", action="store_true", help="print the parity result as JSON")
-    parser.set_defaults(func=cmd_export)
-    return parser
-
-
-def add_subcommands(subparsers) -> None:
-    """Add ``sigp export`` to the ``sigp`` command line."""
-    p = subparsers.add_parser("export", help="export the planner as TorchScript (or torch.export) for deployment",
-                              description=__doc__.split("\n\n")[0])
-    _configure(p)
-
-
 def cmd_export(args) -> int:
     if not args.out and not args.parity:
         raise ValueError("give --out FILE (and/or --parity N)")
@@ -482,16 +453,7 @@ def cmd_export(args) -> int:
     return 0 if res["ok"] else 1
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    parser = _configure(argparse.ArgumentParser(prog="python -m sigp_torch.export",
-                                                description=__doc__.split("\n\n")[0]))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ValueError as err:
-        print(f"sigp export: error: {err}", file=sys.stderr)
-        return 2
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    from .cli import main as _sigp  # one parser: python -m sigp_torch.export = sigp export
+
+    sys.exit(_sigp(["export", *sys.argv[1:]]))

@@ -13,7 +13,7 @@ from typing import Dict, Optional, Tuple
 import torch
 from torch import nn
 
-from .bases import constant_velocity_estimate_hyper, pedestrian_bases_hyper
+from .bases import constant_velocity_estimate_hyper, ped_noise_var, pedestrian_bases_hyper
 from .likelihood import JointTerms, crowd_posterior, intent_ranking, joint_log_likelihood, joint_terms
 
 def _intent_scores(terms: JointTerms, crowd_future: torch.Tensor, crowd_future_mask: torch.Tensor
@@ -61,14 +61,14 @@ def anchor_regression(planner: nn.Module, positions: torch.Tensor, mask: torch.T
     hmask = mask[..., obs_len - m:obs_len] & agent_mask.unsqueeze(-1)  # shape: (B, A, m)
     hist = positions[:, :, obs_len - m:obs_len] * hmask.unsqueeze(-1).to(positions.dtype)
     hyper = planner.ped_kernel.hyper().detach()
-    current, endpoint = constant_velocity_estimate_hyper(hyper, hist, hmask, cfg.dt, cfg.horizon,
-                                                         track_noise=cfg.ped_track_noise)
+    noise = ped_noise_var(hyper, hist, hmask, cfg.ped_track_noise)  # once, for both calls below
+    current, endpoint = constant_velocity_estimate_hyper(hyper, hist, hmask, cfg.dt, cfg.horizon, noise=noise)
     a = int(planner.proposer.anchor_index)
     goals, log_prior = planner.proposer(hist, hmask, current, endpoint)
     flex = planner.ped_flex()[:1].detach()
     bases = pedestrian_bases_hyper(hyper, hist, hmask, cfg.dt, cfg.horizon, goals[..., a:a + 1, :],
                                    cfg.ped_goal_noise, flex, torch.zeros_like(flex), log_prior[..., a:a + 1],
-                                   track_noise=cfg.ped_track_noise)
+                                   noise=noise)
     d = bases.mean[..., 0, :, :] - positions[:, :, obs_len:]  # shape: (B, A, T, 2)
     err = torch.sqrt((d * d).sum(-1) + 1e-12)
     score = 0.5 * (err.mean(-1) + err[..., -1])  # shape: (B, A)

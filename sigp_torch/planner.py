@@ -196,9 +196,9 @@ class SIGPPlanner(nn.Module):
     def pedestrian_bases(self, history: torch.Tensor, mask: torch.Tensor) -> Bases:
         """Bases ``(B, n, K, T, 2)`` of pedestrians ``(B, n, m, 2)`` (one leading batch dim)."""
         p, s = self.params(), self.settings()
-        ph, pm, _, current, endpoint = core.pedestrian_inputs(p, s, history, mask)
+        ph, pm, noise, _, current, endpoint = core.pedestrian_inputs(p, s, history, mask)
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
-        return core.pedestrian_bases(p, s, ph, pm, goals, log_prior)
+        return core.pedestrian_bases(p, s, ph, pm, noise, goals, log_prior)
 
     def robot_bases(self, history: torch.Tensor, goal: torch.Tensor, with_evasive: bool = False) -> Bases:
         """Bases ``(B, L, T, 2)`` of the robot from its history ``(B, m, 2)`` (``L + E`` with the evasive ones)."""
@@ -223,10 +223,10 @@ class SIGPPlanner(nn.Module):
         p, s = self.params(), self.settings()
         if not risk:
             s = s._replace(safety_steps=0)
-        ph, pm, observed, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
+        ph, pm, noise, observed, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
         use = observed if valid is None else observed & valid
-        return core.joint_terms(p, s, rh, rg, ph, pm, use, goals, log_prior, with_evasive, interaction)
+        return core.joint_terms(p, s, rh, rg, ph, pm, noise, use, goals, log_prior, with_evasive, interaction)
 
     def joint_terms(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor
                     ) -> Tuple[Bases, Bases, torch.Tensor, torch.Tensor]:

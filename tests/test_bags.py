@@ -301,7 +301,7 @@ def test_replay_layouts_equal(data):
     """The episodes' tracks (robot start/goal, everybody's times and positions) for a few seeds."""
     from sigp_torch.cli import build_parser
     from sigp_torch.sim.cli import _parse_kv
-    from sigp_torch.sim.replay import run_with_bag
+    from sigp_torch.sim.cli import run_with_bag
     from sigp_torch.sim.scenarios import load_scenario
 
     def layouts(ns):

@@ -16,6 +16,7 @@ import torch
 
 from sigp_torch import SIGPConfig, SIGPPlanner
 from sigp_torch import export as E
+from sigp_torch.cli import main as sigp_main  # sigp export (python -m sigp_torch.export runs it)
 from sigp_torch.bases import HeuristicProposer
 from sigp_torch.numerics import cholesky_jitter
 from sigp_torch.overlap import noncollision_table
@@ -332,15 +333,15 @@ def test_fresh_process_loads_without_sigp_torch(tmp_path, artifacts, scripted, p
 def test_cli_export_and_parity(tmp_path, capsys):
     out = tmp_path / "planner.pt"
     threads = torch.get_num_threads()
-    assert E.main(["--out", str(out), "--parity", "4", "--max-peds", "10"]) == 0
+    assert sigp_main(["export", "--out", str(out), "--parity", "4", "--max-peds", "10"]) == 0
     assert torch.get_num_threads() == threads
     text = capsys.readouterr().out
     assert "parity (torchscript) on 4 scenes" in text and "PASS" in text
     module = torch.jit.load(str(out))
     assert module.selection == "star"
-    assert E.main(["--out", str(out), "--selection", "full"]) == 2
+    assert sigp_main(["export", "--out", str(out), "--selection", "full"]) == 2
     assert "selection 'full' cannot be exported" in capsys.readouterr().err
-    assert E.main(["--out", str(out), "--checkpoint", str(tmp_path / "missing.pt")]) == 2
+    assert sigp_main(["export", "--out", str(out), "--checkpoint", str(tmp_path / "missing.pt")]) == 2
     assert "missing.pt" in capsys.readouterr().err
 
 

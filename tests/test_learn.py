@@ -471,9 +471,7 @@ def test_evaluate_windows_reports_all_models():
 
 
 def test_sigp_evaluate_cli(tmp_path, capsys):
-    import argparse
-
-    from sigp_torch import evaluate as ev
+    from sigp_torch.cli import build_parser
 
     torch.manual_seed(0)
     planner = SIGPPlanner(SIGPConfig(max_speed=2.0, ped_flex_scales=(0.5, 2.0)), proposer=LearnedProposer(20))
@@ -485,9 +483,7 @@ def test_sigp_evaluate_cli(tmp_path, capsys):
         for f in range(22):
             lines.append(f"{f * 10}\t{a}\t{0.4 * f + a * 0.1:.3f}\t{1.0 * a + 0.01 * f:.3f}")
     (data / "crowds_zara01.txt").write_text("\n".join(lines) + "\n")
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers(dest="command")
-    ev.add_subcommands(sub)
+    parser = build_parser()  # sigp's parser (sigp evaluate is defined in sigp_torch.cli.evaluate)
     args = parser.parse_args(["evaluate", "--checkpoint", str(ckpt), "--data", str(data), "--json", "--no-progress",
                               "--plot", str(tmp_path / "plots"), "--plot-count", "2"])
     assert args.func(args) == 0
@@ -504,15 +500,12 @@ def test_sigp_evaluate_cli(tmp_path, capsys):
 
 
 def test_sigp_evaluate_split_option(tmp_path, capsys):
-    import argparse
-
-    from sigp_torch import evaluate as ev
+    from sigp_torch.cli import build_parser
 
     torch.manual_seed(0)
     planner = SIGPPlanner(SIGPConfig(max_speed=2.0, ped_flex_scales=(0.5, 2.0)), proposer=LearnedProposer(20))
     ckpt = save_planner(planner, tmp_path / "m.pt")
-    parser = argparse.ArgumentParser()
-    ev.add_subcommands(parser.add_subparsers(dest="command"))
+    parser = build_parser()  # sigp's parser (sigp evaluate is defined in sigp_torch.cli.evaluate)
     args = parser.parse_args(["evaluate", "--checkpoint", str(ckpt), "--split", "eth", "--stride", "25", "--json",
                               "--no-progress"])
     assert args.func(args) == 0

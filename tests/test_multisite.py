@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from sigp_torch import evaluate as ev
+from sigp_torch.cli import main as sigp_main  # sigp evaluate (python -m sigp_torch.evaluate runs it)
 from sigp_torch.checkpoint import load_planner
 from sigp_torch.data import focal_windows, load_recording, load_recordings
 
@@ -60,7 +61,7 @@ def test_nested_folders_and_separators(tmp_path):
 
 def test_evaluate_data_on_a_nested_folder(tmp_path, capsys):
     root = _tree(tmp_path / "multisite")
-    assert ev.main(["--data", str(root), "--no-baselines", "--no-progress", "--stride", "4"]) == 0
+    assert sigp_main(["evaluate", "--data", str(root), "--no-baselines", "--no-progress", "--stride", "4"]) == 0
     out = capsys.readouterr().out
     assert "| citr_00 |" in out and "| pets2009_01 |" in out
 
@@ -83,7 +84,7 @@ def test_unusable_folders_give_one_line(tmp_path, capsys, kind, needle):
         (d / "notes.txt").write_text("frame ped x y\n0 1 0 0\n")
     elif kind == "missing":
         d = tmp_path / "nope"
-    assert ev.main(["--data", str(d), "--no-baselines", "--no-progress"]) == 2
+    assert sigp_main(["evaluate", "--data", str(d), "--no-baselines", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("sigp evaluate: ") and "\n" not in err and needle in err, err
 
@@ -206,7 +207,8 @@ def test_multisite_tiny_trains_and_records_its_files(tmp_path, capsys):
 
     root = SHARED if SHARED.is_dir() else _tree(tmp_path / "multisite")
     export = tmp_path / "tiny.pt"
-    main(args=["fit", "--config", str(CONFIGS / "multisite_tiny.yaml"), f"--data.data_dirs_root={root}",
+    main(args=["fit", "--config", str(CONFIGS / "tiny.yaml"), "--config", str(CONFIGS / "multisite_tiny.yaml"),
+               f"--data.data_dirs_root={root}",
                f"--trainer.default_root_dir={tmp_path}", f"--trainer.logger.init_args.save_dir={tmp_path}",
                f"--model.export_path={export}", "--trainer.enable_progress_bar=false"])
     meta = torch.load(export, map_location="cpu", weights_only=True)["meta"]
@@ -218,7 +220,7 @@ def test_multisite_tiny_trains_and_records_its_files(tmp_path, capsys):
     assert not any(f.startswith("/") for f in train + meta["val_files"])
     capsys.readouterr()
     citr = sorted((root / "citr").glob("*.txt"))[0]
-    assert ev.main(["--data", str(citr), "--checkpoint", str(export), "--no-baselines", "--no-progress",
+    assert sigp_main(["evaluate", "--data", str(citr), "--checkpoint", str(export), "--no-baselines", "--no-progress",
                     "--stride", "3"]) == 0
     err = capsys.readouterr().err
     assert err.count("warning") == 1 and citr.stem in err

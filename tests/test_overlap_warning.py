@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from sigp_torch import evaluate as ev
+from sigp_torch.cli import main as sigp_main  # sigp evaluate (python -m sigp_torch.evaluate runs it)
 from sigp_torch.checkpoint import load_planner, read_checkpoint, save_planner
 from sigp_torch.data import get_split
 from sigp_torch.data.provenance import checkpoint_data_files, data_name, recording_of, train_overlap
@@ -14,7 +14,7 @@ FAST = ["--stride", "60", "--no-baselines", "--no-progress"]
 
 
 def _run(capsys, *args):
-    rc = ev.main([*args, *FAST, "--json"])
+    rc = sigp_main(["evaluate", *args, *FAST, "--json"])
     out = capsys.readouterr()
     return rc, json.loads(out.out), [line for line in out.err.splitlines() if "warning" in line]
 

@@ -87,3 +87,37 @@ def test_planner_config_option_reaches_the_bases_and_the_script_export():
     assert module.ped_track_noise == 1.0
     res = E.parity(on, module, scenes=3, seed=5, max_n=6)
     assert res["ok"], res["mismatches"]
+
+
+def test_a_plan_estimates_each_agents_track_noise_once(monkeypatch):
+    """The constant-velocity estimate and the bases share one ``track_noise_var`` per plan (and the
+    plan equals the one with the estimate recomputed for each, ``pedestrian_bases_hyper``'s own path)."""
+    from sigp_torch import bases as B
+
+    calls = []
+    real = B.track_noise_var
+
+    def counted(history, mask):
+        calls.append(tuple(mask.shape))
+        return real(history, mask)
+
+    monkeypatch.setattr(B, "track_noise_var", counted)
+    planner = SIGPPlanner(SIGPConfig(dtype="float64", ped_track_noise=1.0))
+    torch.manual_seed(3)
+    rh = torch.cumsum(torch.full((1, 8, 2), 0.3, dtype=torch.float64), -2)
+    peds = torch.cumsum(torch.randn(1, 4, 8, 2, dtype=torch.float64) * 0.1 + 0.3, -2) + torch.randn(1, 4, 1, 2) * 3
+    mask = torch.ones(1, 4, 8, dtype=torch.bool)
+    out = planner.plan_batch(rh, torch.tensor([[6.0, 6.0]], dtype=torch.float64), peds, mask)
+    assert calls == [(1, 4, 8)]
+    # the bases of the shared estimate are those of each function's own estimate (bit for bit)
+    p, s = planner.params(), planner.settings()
+    m = min(s.history, peds.shape[-2])
+    ph, pm = peds[..., -m:, :], mask[..., -m:]
+    goals, log_prior = planner.proposer(ph, pm, *constant_velocity_estimate_hyper(
+        p.ped_hyper, ph, pm, s.dt, s.horizon, s.traceable, s.ped_track_noise))
+    own = pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
+                                 p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise)
+    shared = planner.pedestrian_bases(peds, mask)
+    for a, b in zip(own, shared):
+        assert torch.equal(a, b)
+    assert torch.isfinite(out.velocity).all()

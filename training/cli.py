@@ -1,6 +1,6 @@
 """LightningCLI entry point:
 ``python -m training.cli fit --config configs/train/base.yaml --config configs/train/<fold>.yaml``
-(the shared recipe, then the fold's own keys; ``tiny.yaml`` stands alone).
+(the shared recipe, then the fold's own keys; ``tiny.yaml`` stands alone, ``multisite_tiny.yaml`` goes on top of it).
 
 After ``fit`` the best checkpoint (lowest monitored value, ``val/loss`` in the
 shipped configs) is loaded and written

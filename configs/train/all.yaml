@@ -4,11 +4,9 @@
 # Run: python -m training.cli fit --config configs/train/base.yaml --config configs/train/all.yaml
 trainer:
   default_root_dir: out/train/all
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
+  logger:  # base.yaml's CSVLogger, in this fold's folder
     init_args:
       save_dir: out/train/all
-      name: csv
 model:
   export_path: checkpoints/eth_ucy_all.pt
 data:

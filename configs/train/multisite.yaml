@@ -22,11 +22,9 @@
 # elsewhere: set $SIGP_MULTISITE_DIR or add --data.data_dirs_root /path/to/multisite
 trainer:
   default_root_dir: out/train/multisite
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
+  logger:  # base.yaml's CSVLogger, in this fold's folder
     init_args:
       save_dir: out/train/multisite
-      name: csv
 model:
   export_path: checkpoints/default.pt
 data:

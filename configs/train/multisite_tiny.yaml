@@ -1,64 +1,16 @@
-# multisite.yaml in miniature; fits in seconds (tests): a few windows of each source
-# (the zara1 fold of ETH/UCY, and the CITR and PETS 2009 folders of the multisite data),
-# a small proposer. Elsewhere: $SIGP_MULTISITE_DIR or --data.data_dirs_root /path/to/multisite.
-seed_everything: 0
+# multisite.yaml in miniature, on top of tiny.yaml; fits in seconds (tests): a few windows
+# of each source (the zara1 fold of ETH/UCY, and the CITR and PETS 2009 folders of the
+# multisite data), tiny.yaml's small proposer. Elsewhere: $SIGP_MULTISITE_DIR or
+# --data.data_dirs_root /path/to/multisite.
+# Run: python -m training.cli fit --config configs/train/tiny.yaml --config configs/train/multisite_tiny.yaml
 trainer:
-  accelerator: cpu
-  strategy: auto
-  devices: 1
-  max_epochs: 3
-  log_every_n_steps: 1
-  num_sanity_val_steps: 0
-  enable_progress_bar: true
   default_root_dir: out/train/multisite_tiny
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
+  logger:  # tiny.yaml's CSVLogger, in this folder
     init_args:
       save_dir: out/train/multisite_tiny
-      name: csv
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        monitor: val/nll
-        mode: min
-        save_top_k: 1
-        filename: best-{epoch}
 model:
-  planner:
-    class_path: sigp_torch.planner.SIGPPlanner
-    init_args:
-      config:
-        max_speed: 2.0
-        robot_radius: 0.15
-        ped_radius: 0.15
-        safety_margin: 0.0
-        robot_speeds: [0.25, 0.5, 0.75, 1.0]
-        robot_laterals: [-0.6, 0.0, 0.6]
-        robot_flex_scales: [0.25, 1.0]
-        # the ego is a pedestrian: its bases carry its velocity and follow its timing
-        # as recorded (the navigation robot's defaults are robot_history 1, robot_retime 2)
-        robot_history: 2
-        robot_retime: 0
-        ped_flex_scales: [0.5, 2.0]
-      proposer:
-        class_path: sigp_torch.learn.LearnedProposer
-        init_args:
-          num_intents: 20
-          hidden: 16
-          depth: 1
-          social: true
-          social_hidden: 8
-  lr: 0.02
-  proposer_lr: 0.01
-  warmup_steps: 0
-  interaction_from_epoch: 1
   export_path: out/train/multisite_tiny/multisite_tiny.pt
-  num_threads: 1
 data:
-  split: zara1
-  max_neighbours: 4
-  batch_size: 8
-  val_batch_size: 16
   # data_dirs_root: default $SIGP_MULTISITE_DIR, else shared/data/multisite beside the repository
   data_dirs: [citr, pets2009]
   val_fraction: 0.2

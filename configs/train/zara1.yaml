@@ -4,11 +4,9 @@
 # Run: python -m training.cli fit --config configs/train/base.yaml --config configs/train/zara1.yaml
 trainer:
   default_root_dir: out/train/zara1
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
+  logger:  # base.yaml's CSVLogger, in this fold's folder
     init_args:
       save_dir: out/train/zara1
-      name: csv
 model:
   export_path: checkpoints/zara1.pt
 data:

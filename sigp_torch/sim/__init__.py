@@ -1,12 +1,13 @@
 """Closed-loop navigation benchmarks for sIGP (issue 3).
 
-* :mod:`.scenarios`: typed scenario dataclasses, YAML loading, episode sampling;
+* :mod:`.scenarios`: typed scenario dataclasses, YAML loading, episode sampling (the public
+  face of the layers ``scenario_base`` <- the kinds <- ``scenario_registry`` <- ``scenario_loading``);
 * :mod:`.harness`: episodes on an ORCA (``pyrvo``) or replayed crowd;
 * :mod:`.controllers`: ``sigp``, ``sigp-paper``, ``predict-then-act``, ``orca``, ``straight``;
 * :mod:`.metrics`: per-episode metrics and aggregates with 95 % intervals;
-* :mod:`.replay`: ETH/UCY ``frame ped x y`` files;
+* :mod:`.replay`: the ``replay`` kind, ETH/UCY ``frame ped x y`` files;
 * :mod:`.plots`: trajectory and metric pictures;
-* :mod:`.cli`: ``sigp simulate`` / ``sigp demo``.
+* :mod:`.cli`: ``sigp simulate`` / ``sigp demo`` (re-exported from :mod:`sigp_torch.cli.simulate`).
 
 Importing this package does not import the planner (``sigp_torch.SIGPPlanner``)
 or ``pyrvo``; they are loaded when a controller or an ORCA crowd is built.

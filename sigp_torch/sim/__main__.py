@@ -1,7 +1,7 @@
-"""``python -m sigp_torch.sim simulate|demo ...``"""
+"""``python -m sigp_torch.sim simulate|demo ...`` = ``sigp simulate|demo ...``."""
 
 import sys
 
-from .cli import main
+from ..cli import main
 
 sys.exit(main())

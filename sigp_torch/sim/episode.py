@@ -32,7 +32,7 @@ from .controllers import EpisodeInfo, Observation
 from .crowds import make_crowd
 from .metrics import EpisodeMetrics, episode_metrics, path_ratio
 from .replay import human_episode, track_positions
-from .scenarios import EpisodeLayout, Scenario
+from .scenario_base import EpisodeLayout, Scenario
 
 __all__ = ["EpisodeResult", "EpisodeRunner", "PlanSnapshot", "ReplayCrowd", "episode_status"]
 

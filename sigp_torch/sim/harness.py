@@ -51,7 +51,8 @@ from .controllers import Plan, make_controller
 from .episode import EpisodeResult, EpisodeRunner, PlanSnapshot
 from .metrics import EpisodeMetrics, aggregate
 from ..resample import resample_history  # noqa: F401  (re-exported: sim.resample_history)
-from .scenarios import Scenario
+from .scenario_base import Scenario
+from .seeding import episode_seed
 
 __all__ = [
     "EpisodeResult",
@@ -65,12 +66,6 @@ __all__ = [
     "human_results",
     "HUMAN_ROW",
 ]
-
-
-def episode_seed(run_seed: int, index: int) -> int:
-    """A 63-bit seed for episode ``index`` of a run seeded with ``run_seed``."""
-    state = np.random.SeedSequence([int(run_seed) & 0xFFFFFFFF, int(index)]).generate_state(2, np.uint32)
-    return int((int(state[0]) << 31) ^ int(state[1]))
 
 
 # ----------------------------------------------------------------------------

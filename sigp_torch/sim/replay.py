@@ -1,5 +1,7 @@
-"""Recorded-crowd replay: ``frame ped x y`` files, tracks, interpolation,
-and the replaced person's own track (the ``human`` baseline).
+"""Recorded-crowd replay: the ``replay`` scenario kind (:class:`Replay`),
+``frame ped x y`` files, tracks, episode sampling and the replaced person's
+own track (the ``human`` baseline). Built on :mod:`.scenario_base`
+(:func:`track_positions` is defined there and re-exported here).
 
 A file has one row per (frame, pedestrian), whitespace separated, four
 numbers (ids may be written as floats, e.g. ``780.0 1.0 1.41 -5.68``). Files
@@ -13,17 +15,17 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import ClassVar, Optional
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .scenarios import EpisodeLayout, Replay
+from .scenario_base import EpisodeLayout, Scenario, track_positions
 
 __all__ = [
+    "Replay",
     "Track",
     "Recording",
     "parse_recording",
@@ -33,6 +35,69 @@ __all__ = [
     "reference_states",
     "human_episode",
 ]
+
+
+def _default_replay_dir() -> str:
+    env = os.environ.get("SIGP_ETH_UCY_DIR")
+    if env:
+        return env
+    # the recordings vendored in the package (no machine-specific fallback)
+    return str(Path(__file__).resolve().parents[1] / "data" / "eth_ucy" / "raw" / "all_data")
+
+
+@dataclass(frozen=True)
+class Replay(Scenario):
+    """The robot replaces one pedestrian of a recorded ETH/UCY scene.
+
+    Start = that person's first recorded position, goal = their last. The other
+    people follow their recorded tracks (non-reactive, linearly interpolated
+    from the recording's frames to the simulation's dt; absent before their
+    first and after their last frame). The time limit is
+    ``min(time_limit, max(min_time_limit, time_limit_factor * duration))`` with
+    ``duration`` the replaced person's recorded duration.
+
+    ``data_dir``: any directory of ``frame ped x y`` files (``None``: the
+    vendored copy in ``sigp_torch/data/eth_ucy/raw/all_data``; env
+    ``SIGP_ETH_UCY_DIR`` wins).
+    ``frame_dt_overrides`` maps a file stem to its true seconds per
+    ``frame_step`` frame ids (biwi_eth's file runs 10/6 too fast at 0.4 s).
+
+    ``safe_start`` (default on): a drawn person whose episode has someone
+    else's recorded path within the radius sum of the start during the first
+    second is replaced by another draw among the remaining eligible people
+    (``info["spawn_redraws"]`` counts the redraws), so no episode is
+    unwinnable (:mod:`~sigp_torch.sim.unwinnable`); ``false`` gives the old
+    episodes. The replaced person's own track is ``layout.reference`` (the
+    ``human`` baseline row).
+    """
+
+    kind: ClassVar[str] = "replay"
+
+    data_dir: Optional[str] = None
+    files: tuple[str, ...] = ("*.txt",)
+    frame_step: float = 10.0
+    frame_dt: float = 0.4
+    frame_dt_overrides: dict[str, float] = field(default_factory=dict)
+    file: Optional[str] = None  # restrict to one file (stem or name)
+    ped_id: Optional[int] = None  # restrict to one person (with ``file``)
+    min_duration: float = 8.0
+    min_path_length: float = 4.0
+    min_neighbors: int = 1
+    start_clearance: float = 1.0  # nobody within this of the start at t=0
+    time_limit_factor: float = 2.0
+    min_time_limit: float = 10.0
+    safe_start: bool = True
+
+    @property
+    def reactive(self) -> bool:
+        return False
+
+    @property
+    def resolved_data_dir(self) -> str:
+        return self.data_dir if self.data_dir else _default_replay_dir()
+
+    def sample(self, rng: np.random.Generator) -> EpisodeLayout:
+        return sample_replay_episode(self, rng)
 
 
 @dataclass(frozen=True)
@@ -89,32 +154,6 @@ def load_recording(path: os.PathLike | str) -> Recording:
     """:func:`parse_recording` with a per-process cache keyed by path and mtime."""
     st = os.stat(path)
     return _cached(str(path), st.st_mtime_ns, st.st_size)
-
-
-def track_positions(
-    tracks: list[tuple[np.ndarray, np.ndarray]], times: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Positions of recorded tracks at ``times``.
-
-    ``tracks``: ``(t (k,), xy (k, 2))`` pairs. Returns ``pos (S, n, 2)`` (0
-    where absent) and ``present (S, n)``: a person is present from their first
-    to their last recorded time (inclusive, with a tiny tolerance) and linearly
-    interpolated in between.
-    """
-    times = np.asarray(times, float)
-    S, n = times.shape[0], len(tracks)
-    pos = np.zeros((S, n, 2))
-    present = np.zeros((S, n), dtype=bool)
-    eps = 1e-9
-    for i, (t, xy) in enumerate(tracks):
-        inside = (times >= t[0] - eps) & (times <= t[-1] + eps)
-        if not inside.any():
-            continue
-        tt = np.clip(times[inside], t[0], t[-1])
-        pos[inside, i, 0] = np.interp(tt, t, xy[:, 0])
-        pos[inside, i, 1] = np.interp(tt, t, xy[:, 1])
-        present[inside, i] = True
-    return pos, present
 
 
 def _frame_dt(scn: "Replay", rec: Recording) -> float:
@@ -184,8 +223,6 @@ def _eligible_uncached(scn: "Replay", rec: Recording) -> list[int]:
 
 
 def _episode_layout(scn: "Replay", rec: Recording, ego_idx: int) -> "EpisodeLayout":
-    from .scenarios import EpisodeLayout
-
     ego = rec.tracks[ego_idx]
     fdt = _frame_dt(scn, rec)
     duration = (ego.frames[-1] - ego.frames[0]) / scn.frame_step * fdt
@@ -314,50 +351,3 @@ def human_episode(scn, layout: "EpisodeLayout"):
         ref = math.nan
     m.path_ratio = path_ratio(m, ref)
     return m, pos, ref
-
-
-# ----------------------------------------------------------------------------
-# Robot recordings (``sigp simulate --scenario replay --bag FILE --topic T``)
-# ----------------------------------------------------------------------------
-
-#: Scenario settings of a bag's tracks: :mod:`sigp_torch.data.bags` puts them on
-#: the 0.4 s grid, 10 frame ids per step, whatever the bag is called.
-BAG_REPLAY_SET = ("frame_step=10", "frame_dt=0.4", "frame_dt_overrides={}")
-
-
-def run_with_bag(args, run) -> int:
-    """``--bag``: read the bag's tracks (``data.bags``), write them as
-    ``<bag stem>.txt`` (``frame ped x y``) into a temporary directory and call
-    ``run`` (``cmd_simulate``) with that directory as ``--data`` and
-    :data:`BAG_REPLAY_SET` added to ``--set``. The episodes are those of
-    ``--data`` on the same rows. A bad bag, topic or mapping: one line, exit 2."""
-    import argparse
-    import sys
-    import tempfile
-
-    from ..data.bags import bag_source_from_args, write_rows
-
-    try:
-        if getattr(args, "data_dir", None) is not None:
-            raise ValueError("give either --data DIR or --bag FILE, not both")
-        _check_replays(args)
-        rec = bag_source_from_args(args).load()
-    except ValueError as exc:
-        print(f"sigp: {exc}", file=sys.stderr)
-        return 2
-    with tempfile.TemporaryDirectory(prefix="sigp-bag-") as tmp:
-        write_rows(rec, Path(tmp) / f"{rec.name}.txt")
-        sets = [*(args.set or []), *BAG_REPLAY_SET]
-        return run(argparse.Namespace(**{**vars(args), "bag": None, "data_dir": tmp, "set": sets}))
-
-
-def _check_replays(args) -> None:
-    from ..cli_types import parse_kv as _parse_kv
-    from .scenarios import load_scenario
-
-    try:
-        scn = load_scenario(args.scenario, _parse_kv(args.set, "--set"))
-    except (ValueError, FileNotFoundError):
-        return  # the run reports it
-    if not hasattr(scn, "data_dir"):
-        raise ValueError(f"--bag: scenario {scn.name!r} ({scn.kind}) replays no recordings; use --scenario replay")

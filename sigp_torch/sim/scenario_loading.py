@@ -1,11 +1,9 @@
 """Scenario files: YAML loading, typed coercion of mappings into the scenario
-dataclasses, dotted-key overrides (moved out of :mod:`.scenarios`, which
-re-exports every public name here).
+dataclasses, dotted-key overrides (:mod:`.scenarios` re-exports every public
+name here).
 
-The registries (``SCENARIO_KINDS``, ``BUILTIN_SCENARIOS``) live in
-:mod:`.scenarios`; they are looked up when a function runs, so this module
-imports nothing from there at import time (either module may be imported
-first).
+The kinds and built-ins are those of :mod:`.scenario_registry`, which this
+module sits on top of.
 """
 
 from __future__ import annotations
@@ -15,10 +13,10 @@ import os
 import types
 import typing
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Optional, Union
+from typing import Any, Optional, Union
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .scenarios import Scenario
+from .scenario_base import Scenario
+from .scenario_registry import BUILTIN_SCENARIOS, SCENARIO_KINDS
 
 __all__ = [
     "scenario_dir",
@@ -27,13 +25,6 @@ __all__ = [
     "scenario_from_dict",
     "apply_overrides",
 ]
-
-
-def _registry():
-    from . import scenarios
-
-    return scenarios
-
 
 
 def scenario_dir() -> Optional[Path]:
@@ -50,7 +41,7 @@ def scenario_dir() -> Optional[Path]:
 
 
 def scenario_names() -> list[str]:
-    names = set(_registry().BUILTIN_SCENARIOS)
+    names = set(BUILTIN_SCENARIOS)
     d = scenario_dir()
     if d is not None:
         names.update(p.stem for p in d.glob("*.yaml"))
@@ -131,7 +122,7 @@ def scenario_from_dict(data: dict[str, Any], *, name: str = "", source: str = "<
     if not isinstance(data, dict):
         raise ValueError(f"{source}: a scenario must be a mapping, got {type(data).__name__}")
     data = dict(data)
-    kinds = _registry().SCENARIO_KINDS
+    kinds = SCENARIO_KINDS
     kind = data.pop("kind", None)
     if kind is None:
         raise ValueError(f"{source}: missing key 'kind' (one of: {', '.join(kinds)})")
@@ -193,10 +184,10 @@ def load_scenario(name_or_path: Union[str, os.PathLike], overrides: Optional[dic
         d = scenario_dir()
         if d is not None and (d / f"{text}.yaml").is_file():
             path = d / f"{text}.yaml"
-        elif text not in _registry().BUILTIN_SCENARIOS:
+        elif text not in BUILTIN_SCENARIOS:
             raise ValueError(f"unknown scenario {text!r}; valid: {', '.join(scenario_names())}")
     if path is not None:
         data, source, name = _read_yaml(path), str(path), path.stem
     else:
-        data, source, name = _registry().BUILTIN_SCENARIOS[text], f"<builtin {text}>", text
+        data, source, name = BUILTIN_SCENARIOS[text], f"<builtin {text}>", text
     return scenario_from_dict(apply_overrides(data, overrides), name=name, source=source)

@@ -3,9 +3,9 @@ flows, and CrowdNav++'s dense goal-changing crowd.
 
 Each class here defines ``make_crowd(layout, visible, rng)``, which the
 harness calls instead of building its plain ORCA crowd (see
-:func:`~sigp_torch.sim.crowds.make_crowd`). Importing :mod:`.scenarios`
-imports this module, which adds its kinds to ``SCENARIO_KINDS`` and its
-defaults to ``BUILTIN_SCENARIOS`` (the same values as the YAML files in
+:func:`~sigp_torch.sim.crowds.make_crowd`). :mod:`.scenario_registry` adds
+:data:`KINDS` to ``SCENARIO_KINDS`` and :data:`BUILTINS` to
+``BUILTIN_SCENARIOS`` (the same values as the YAML files in
 ``configs/scenarios/``; a test checks that).
 
 Units: metres, seconds, m/s. Shapes: ``(n, 2)`` for ``n`` humans.
@@ -19,9 +19,9 @@ from typing import Any, ClassVar, Optional
 
 import numpy as np
 
-from . import scenarios as _scenarios
 from .crowds import GoalChangingCrowd, OrcaCrowd
-from .scenarios import Corridor, EpisodeLayout, Scenario, _far_enough
+from .scenario_base import EpisodeLayout, Scenario, _far_enough
+from .scenarios_crowdnav import Corridor
 from .social_force import SocialForceConfig, SocialForceCrowd
 
 __all__ = ["SocialForceCrossing", "SocialForceCorridor", "CrowdNavPP", "KINDS", "BUILTINS"]
@@ -404,6 +404,3 @@ BUILTINS: dict[str, dict[str, Any]] = {
         "observation": {"sensor_range": 5.0},
     },
 }
-
-_scenarios.SCENARIO_KINDS.update(KINDS)
-_scenarios.BUILTIN_SCENARIOS.update(BUILTINS)

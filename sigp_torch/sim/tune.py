@@ -19,8 +19,6 @@ import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
-from ..cli_types import positive_int
-
 #: The run seed this project tunes its defaults at (reports use other seeds).
 TUNING_SEED = 500
 
@@ -86,20 +84,6 @@ def run_grid(scenarios: Sequence[str], grid: Dict[str, List[Any]], episodes: int
                          f"{k} {v['success']:.3f}/{v['collision']:.3f}/{v['nav_time'] or float('nan'):.2f} s"
                          for k, v in per.items()))
     return sorted(rows, key=rank_key)
-
-
-def add_subcommand(subparsers) -> None:
-    p = subparsers.add_parser("tune", help="grid-search SIGPConfig fields on tuning seeds (closed loop)",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--scenario", default="circle_crossing", help="comma-separated scenario names")
-    p.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", required=True,
-                   help="a SIGPConfig field and its candidate values (repeatable)")
-    p.add_argument("--sigp", action="append", metavar="KEY=VALUE", help="fixed SIGPConfig override (repeatable)")
-    p.add_argument("--episodes", type=positive_int, default=100)
-    p.add_argument("--seed", type=int, default=TUNING_SEED, help=f"tuning run seed (default {TUNING_SEED})")
-    p.add_argument("--workers", type=positive_int, default=1)
-    p.add_argument("--json", default=None, metavar="PATH", help="write every row as JSON")
-    p.set_defaults(func=cmd_tune)
 
 
 def cmd_tune(args: argparse.Namespace) -> int:

@@ -31,20 +31,22 @@ radius sum of the robot's start within the horizon, so a robot that stays put
 collides. Unwinnable implies threatened; ``corridor`` and ``replay`` redraw
 threatened layouts (``reject_unwinnable``), which leaves none unwinnable.
 :func:`unwinnable_share` counts the flag over the layouts ``sigp simulate``
-would run (``python -m sigp_torch.sim.unwinnable --scenario corridor``).
+would run (``sigp unwinnable --scenario corridor``).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Optional, Sequence
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
+from .scenario_base import track_positions
+from .seeding import episode_seed
+
 if TYPE_CHECKING:  # pragma: no cover
-    from .scenarios import EpisodeLayout, Scenario
+    from .scenario_base import EpisodeLayout, Scenario
 
 __all__ = [
     "ReachCheck",
@@ -169,8 +171,6 @@ def human_paths(scenario: "Scenario", layout: "EpisodeLayout", steps: int) -> tu
     """The people's positions ``(steps + 1, n, 2)`` and presence at states
     ``0 .. steps`` when they ignore the robot: recorded tracks (replay) or the
     ORCA crowd without the robot (the invisible setting's own simulation)."""
-    from .replay import track_positions
-
     steps = int(steps)
     if steps < 0:
         raise ValueError(f"steps must be >= 0, got {steps}")
@@ -249,8 +249,6 @@ def unwinnable_share(
 ) -> dict:
     """Count unwinnable layouts among the ``episodes`` episodes of a run seeded
     with ``seed`` (the same layouts as ``sigp simulate --seed``)."""
-    from .harness import episode_seed
-
     if int(episodes) < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     flagged = []
@@ -265,33 +263,9 @@ def unwinnable_share(
             "threatened": threatened, "threatened_share": threatened / n, "flagged": flagged}
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    from ..cli_types import parse_kv as _parse_kv
-    from .scenarios import load_scenario
-
-    ap = argparse.ArgumentParser(prog="python -m sigp_torch.sim.unwinnable",
-                                 description="Share of unwinnable episode layouts of a scenario.")
-    ap.add_argument("--scenario", default="corridor")
-    ap.add_argument("--episodes", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
-    ap.add_argument("--data", "--data-dir", dest="data_dir", default=None, help="replay: data directory")
-    ap.add_argument("--visible", action=argparse.BooleanOptionalAction, default=None)
-    ap.add_argument("--list", action="store_true", help="print the flagged episodes")
-    args = ap.parse_args(argv)
-    over = _parse_kv(args.set, "--set")
-    if args.data_dir is not None:
-        over["data_dir"] = args.data_dir
-    scn = load_scenario(args.scenario, over)
-    res = unwinnable_share(scn, args.episodes, args.seed, visible=args.visible)
-    print(f"{scn.name}: {res['unwinnable']}/{res['episodes']} unwinnable ({100 * res['share']:.1f} %), "
-          f"{res['threatened']}/{res['episodes']} with someone reaching the robot's start in the first "
-          f"{DEFAULT_HORIZON:g} s ({100 * res['threatened_share']:.1f} %), seed {args.seed}")
-    if args.list:
-        for i, why in res["flagged"]:
-            print(f"  #{i}: {why}")
-    return 0
-
-
 if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    import sys
+
+    from ..cli import main as _sigp  # one parser: python -m sigp_torch.sim.unwinnable = sigp unwinnable
+
+    sys.exit(_sigp(["unwinnable", *sys.argv[1:]]))

@@ -7,11 +7,9 @@
 #     --config configs/train/lodo/eth_ucy.yaml
 trainer:
   default_root_dir: out/train/lodo/eth_ucy
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
+  logger:  # base.yaml's CSVLogger, in this fold's folder
     init_args:
       save_dir: out/train/lodo/eth_ucy
-      name: csv
 model:
   export_path: checkpoints/lodo/eth_ucy.pt
 data:

@@ -6,11 +6,9 @@
 #     --config configs/train/lodo/hermes.yaml
 trainer:
   default_root_dir: out/train/lodo/hermes
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
+  logger:  # base.yaml's CSVLogger, in this fold's folder
     init_args:
       save_dir: out/train/lodo/hermes
-      name: csv
 model:
   export_path: checkpoints/lodo/hermes.pt
 data:

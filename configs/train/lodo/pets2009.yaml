@@ -6,11 +6,9 @@
 #     --config configs/train/lodo/pets2009.yaml
 trainer:
   default_root_dir: out/train/lodo/pets2009
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
+  logger:  # base.yaml's CSVLogger, in this fold's folder
     init_args:
       save_dir: out/train/lodo/pets2009
-      name: csv
 model:
   export_path: checkpoints/lodo/pets2009.pt
 data:
