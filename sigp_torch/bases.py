@@ -347,9 +347,31 @@ def retimed_robot_bases(hyper: torch.Tensor, history: torch.Tensor, cur: torch.T
     intention, the times now depending on the lateral too. ``retime_min < 1``
     also shortens a time whose mean peaks below ``v``: the factor is then
     ``clamp(peak / v, retime_min, 1)``.
+
+    With ``retime_min < 1`` the conditioning and the passes run in float64
+    whatever the inputs' dtype (the bases are returned in it): a pass feeds
+    the mean of the pass before into its times, and the shortening lets that
+    feedback act on every basis; in float32 the rounding of the solve (up to
+    6 cm against float64 at ``test_retime``'s scenes) then reaches the times,
+    so that two scenes one float32 ulp apart (one in a map-scale frame) would
+    time, and plan, differently by ~1e-5 m/s (``test_local_frame``). The
+    stretch-only re-timing (``retime_min`` 1) keeps the inputs' dtype (its
+    factor is exactly 1 wherever the mean keeps within ``max_speed``).
     """
-    dtype = history.dtype
+    out_dtype = history.dtype
+    dtype = torch.float64 if retime_min < 1.0 else out_dtype
     dev = history.device
+    hyper = as_dtype(hyper, dtype)
+    history = as_dtype(history, dtype)
+    cur = as_dtype(cur, dtype)
+    dist = as_dtype(dist, dtype)
+    reach = as_dtype(reach, dtype)
+    target = as_dtype(target, dtype)
+    via = as_dtype(via, dtype)
+    t_hist = as_dtype(t_hist, dtype)
+    t_fut = as_dtype(t_fut, dtype)
+    v = as_dtype(v, dtype)
+    lat = as_dtype(lat, dtype)
     m = history.shape[-2]
     n_p = v.shape[0]
     n_q = lat.shape[0]
@@ -389,8 +411,9 @@ def retimed_robot_bases(hyper: torch.Tensor, history: torch.Tensor, cur: torch.T
             if retime_min < 1.0:
                 factor = factor * (peak / v.view(n_p, 1)).clamp(retime_min, 1.0)
             span = span * factor
-    mean = mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)  # shape: (..., P, Q, T, 2)
-    loglik = loglik.squeeze(-1) + log_progress.view(n_p, 1)  # shape: (..., P, Q)
+    mean = as_dtype(mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2), out_dtype)  # (..., P, Q, T, 2)
+    loglik = as_dtype(loglik.squeeze(-1), out_dtype) + log_progress.view(n_p, 1)  # shape: (..., P, Q)
+    cov = as_dtype(cov, out_dtype)
     i = n_p * n_q
     return expand_flexibility_shared(mean.reshape(batch + [i, horizon, 2]), cov.reshape(batch + [i, horizon, horizon]),
                                      loglik.reshape(batch + [i]), flex, log_flex_prior)

@@ -62,7 +62,7 @@ class RobotSideConfig:
     robot_via_noise: float = 0.3
     robot_progress_weight: float = 6.0
     robot_retime: int = 2
-    robot_retime_min: float = 1.0
+    robot_retime_min: float = 0.5
     evasive_moves: Tuple[Tuple[float, float, float], ...] = (
         (0.0, 0.0, 0.8), (-0.6, 0.0, 1.2), (0.0, 0.5, 0.8), (0.0, -0.5, 0.8), (0.0, 1.0, 1.2), (0.0, -1.0, 1.2),
         (-0.5, 0.8, 1.2), (-0.5, -0.8, 1.2))
@@ -163,11 +163,11 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             slowing down into a target a few steps ahead does, is also
             shortened by ``peak / speed``, down to this factor, so that the
             robot keeps its speed up to the goal). Needs ``robot_retime``.
-            Default 1 (off): 0.5 cut ``circle_crossing``'s nav time by 0.17-0.19 s
-            at the tuning seeds, but it feeds the float32 GP mean of one pass
-            into the next pass's times, which amplifies rounding: a scene
-            shifted by 1e7 m (planned in its local frame, 1 ulp apart) then
-            plans a velocity 1.3e-5 m/s apart instead of within 1e-6.
+            Default 0.5 (chosen at the tuning seeds); checkpoints written
+            before the field load with 1 (``LEGACY_CONFIG_VALUES``). The
+            re-timed bases are conditioned in float64 so that the passes'
+            feedback (each pass's times from the mean of the pass before)
+            does not amplify float32 rounding.
 
     Inference:
         overlap: ``"pointwise"`` | ``"paper-joint"`` | ``"small-radius"``.

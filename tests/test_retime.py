@@ -132,7 +132,7 @@ def test_retimed_bases_keep_within_the_speed_limit(robot_history):
     assert float(torch.quantile(peak_new.reshape(-1), 0.99)) <= 1.04 * cfg.max_speed
     assert float((peak_old > 1.05 * cfg.max_speed).double().mean()) > 0.2  # what the re-timing removes
     # the straight full-speed basis from full speed keeps its speed: the stretch-only re-timing
-    # (robot_retime_min 1, the default) only slows what exceeds the limit; the shortening (0.5, of a
+    # (robot_retime_min 1) only slows what exceeds the limit; the shortening (0.5, the default, of a
     # mean peaking below its speed) brings it to its speed, within rounding
     straight = torch.tensor([[[0.0, -0.4], [0.0, 0.0]]], dtype=dtype)
     stretch_only = SIGPPlanner(SIGPConfig(dtype="float64", robot_history=robot_history, robot_retime_min=1.0))
@@ -195,7 +195,7 @@ def test_shortened_times_keep_speed_into_the_goal():
     hist = torch.zeros(1, 1, 2, dtype=torch.float64)
     goal = torch.tensor([[0.6, 0.0]], dtype=torch.float64)
     first = []
-    assert SIGPConfig().robot_retime_min == 1.0
+    assert SIGPConfig().robot_retime_min == 0.5  # the default since the shortening is conditioned in float64
     for rmin in (1.0, 0.5):
         planner = SIGPPlanner(SIGPConfig(dtype="float64", robot_retime_min=rmin))
         with torch.no_grad():
@@ -226,3 +226,30 @@ def test_shortened_plan_at_the_goal_is_finite_with_gradients():
         grads = torch.autograd.grad(out.velocity.sum() + out.log_normaliser, [rh, g, peds], allow_unused=True)
         assert all(x is None or bool(torch.isfinite(x).all()) for x in grads)
         assert bool(torch.isfinite(out.velocity).all())
+
+
+@pytest.mark.parametrize("passes", [1, 2])
+def test_shortened_float32_bases_equal_the_float64_rule(passes):
+    """With the shortening (``retime_min < 1``) a float32 planner's re-timed bases are the
+    float64 rule's (``_one_intention`` in float64 at the same, float32-rounded, inputs) to
+    float32 output rounding: the passes do not carry float32 rounding into the times."""
+    f32, f64 = torch.float32, torch.float64
+    hyper = TimeKernel().to(f32).hyper().detach()
+    hist, goal = _scenes(f32)
+    speeds = torch.tensor([0.25, 0.5, 1.0], dtype=f32)
+    laterals = torch.tensor([-2.5, 0.0, 0.7, 3.0], dtype=f32)
+    flex = torch.tensor([0.25], dtype=f32)
+    got = robot_bases_hyper(hyper, hist, goal, DT, T, 1.2, speeds, laterals, 0.1, 0.3, flex, torch.zeros(1, dtype=f32),
+                            6.0, retime=passes, retime_min=0.5)
+    assert got.mean.dtype == f32 and got.cov.dtype == f32 and got.log_w.dtype == f32
+    n_q = laterals.shape[0]
+    for b in range(hist.shape[0]):
+        for p in range(speeds.shape[0]):
+            for q in range(n_q):
+                mean, cov, ll, _, _ = _one_intention(hyper.to(f64), hist[b].to(f64), goal[b].to(f64), 1.2,
+                                                     float(speeds[p]), float(laterals[q]), passes, f64, 0.5)
+                k = p * n_q + q
+                torch.testing.assert_close(got.mean[b, k].to(f64), mean, rtol=0, atol=1e-5)
+                torch.testing.assert_close(got.cov[b, k].to(f64), cov * 0.25, rtol=1e-5, atol=1e-5)
+                torch.testing.assert_close(got.intent_loglik[b, k].to(f64), ll + 6.0 * float(speeds[p]),
+                                           rtol=1e-5, atol=1e-4)
