@@ -52,7 +52,7 @@ class RobotSideConfig:
     robot_history: int = 1
     robot_radius: float = 0.3
     ped_radius: float = 0.3
-    safety_margin: float = 0.25
+    safety_margin: float = 0.2
     max_speed: float = 1.0
     robot_speeds: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
     robot_laterals: Tuple[float, ...] = (-3.0, -2.5, -2.0, -1.6, -1.2, -0.8, -0.5, -0.2,
@@ -127,6 +127,8 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             speed). Acceleration limits are the robot profile's (``for_robot``).
         robot_radius, ped_radius: body radii (m).
         safety_margin: added to the robot-pedestrian contact distance (m).
+            Default 0.2, chosen at the tuning seeds (0.25 before: 0.2 kept
+            success and cut nav time 0.1-0.5 s in every scenario there).
         max_speed: robot speed limit (m/s).
 
     Bases:

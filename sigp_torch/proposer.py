@@ -116,6 +116,14 @@ class LearnedProposer(nn.Module):
             the network sees a faster walker (or a recording whose time step
             is longer than labelled, like ETH's) as it sees a slower one;
             goal ``i`` is then ``dist * (a0_i + a_i) + s * b_i``.
+        scene_speed: (needs ``speed_normalised``) the one input that still
+            carries the agent's absolute speed (``0.5 / s``) is replaced by its
+            speed relative to its scene: ``log(s / s_ref)``, ``s_ref`` the
+            geometric mean of ``s`` over the scene's observed pedestrians (the
+            agent included; 0 for one alone). The proposer is then unchanged
+            when every pedestrian of a scene walks ``c`` times faster (far
+            above the floor), so a site whose crowd is faster or slower as a
+            whole (Grand Central, zara2) looks like the training sites.
         prior_temperature: the log-prior logits are multiplied by it before the
             softmax: 1 (the default) the learned priors, 0 flat, in between
             shrunk toward flat (``training.prior_temperature`` picks it on the
@@ -124,13 +132,17 @@ class LearnedProposer(nn.Module):
 
     def __init__(self, num_intents: int = 20, hidden: int = 128, depth: int = 2, history: int = 8,
                  social: bool = True, social_hidden: int = 32, social_range: float = 6.0,
-                 horizon_s: float = 4.8, speed_normalised: bool = False, prior_temperature: float = 1.0) -> None:
+                 horizon_s: float = 4.8, speed_normalised: bool = False, prior_temperature: float = 1.0,
+                 scene_speed: bool = False) -> None:
         super().__init__()
         if num_intents < 1 or hidden < 1 or depth < 1 or history < 1:
             raise ValueError("LearnedProposer: num_intents, hidden, depth and history must be >= 1")
         if not prior_temperature >= 0.0:
             raise ValueError(f"LearnedProposer: prior_temperature must be >= 0, got {prior_temperature}")
+        if scene_speed and not speed_normalised:
+            raise ValueError("LearnedProposer: scene_speed needs speed_normalised=True")
         self.prior_temperature = float(prior_temperature)
+        self.scene_speed = bool(scene_speed)
         self.num_intents = int(num_intents)
         self.history = int(history)
         self.social = bool(social)
@@ -143,6 +155,8 @@ class LearnedProposer(nn.Module):
                             "speed_normalised": bool(speed_normalised)}
         if self.prior_temperature != 1.0:  # checkpoints of the default read as before
             self.spec_kwargs["prior_temperature"] = self.prior_temperature
+        if self.scene_speed:  # written only when on: older checkpoints' specs read as before
+            self.spec_kwargs["scene_speed"] = True
         n_in = 3 * self.history + 2
         if self.social:
             self.social_net = nn.Sequential(nn.Linear(6, social_hidden), nn.SiLU(),
@@ -171,7 +185,7 @@ class LearnedProposer(nn.Module):
     #: The constructor's arguments and their types.
     KWARG_TYPES = {"num_intents": int, "hidden": int, "depth": int, "history": int, "social": bool,
                    "social_hidden": int, "social_range": float, "horizon_s": float, "speed_normalised": bool,
-                   "prior_temperature": float}
+                   "prior_temperature": float, "scene_speed": bool}
 
     @staticmethod
     def state_shapes(**kwargs) -> Dict[str, Tuple[int, ...]]:
@@ -223,7 +237,10 @@ class LearnedProposer(nn.Module):
         if self.speed_normalised:
             scale = self._scale(dist)
             local = local * maskf.unsqueeze(-1) / scale.unsqueeze(-1).unsqueeze(-1)
-            speed_feat = 0.5 / scale  # SPEED_FLOOR
+            if self.scene_speed:
+                speed_feat = self._scene_log_speed(scale, mask.any(-1))
+            else:
+                speed_feat = 0.5 / scale  # SPEED_FLOOR
         else:
             scale = None
             local = local * maskf.unsqueeze(-1) / 2.0
@@ -237,6 +254,15 @@ class LearnedProposer(nn.Module):
     def _scale(dist: torch.Tensor) -> torch.Tensor:
         floor = 0.5  # = SPEED_FLOOR (TorchScript cannot read float globals)
         return torch.sqrt(dist * dist + floor * floor)
+
+    @staticmethod
+    def _scene_log_speed(scale: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """``log(scale / geometric mean of scale over the valid agents)`` along the agents
+        axis ``(..., n)``; 0 for invalid agents (and for an agent alone)."""
+        w = valid.to(scale.dtype)
+        logs = torch.log(scale)
+        ref = (logs * w).sum(-1, keepdim=True) / w.sum(-1, keepdim=True).clamp_min(1.0)
+        return (logs - ref) * w
 
     def _social(self, current: torch.Tensor, endpoint: torch.Tensor, mask: torch.Tensor,
                 unit: torch.Tensor, scale: Optional[torch.Tensor] = None) -> torch.Tensor:

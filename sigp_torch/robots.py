@@ -50,7 +50,7 @@ class RobotProfile:
     max_speed: float = 1.0
     max_acceleration: Optional[float] = None
     max_angular_speed: Optional[float] = None
-    safety_margin: float = 0.25
+    safety_margin: float = 0.2
 
     def __post_init__(self) -> None:
         def bad(field: str, why: str) -> None:

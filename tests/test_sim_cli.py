@@ -70,7 +70,7 @@ def test_checkpoint_gives_the_learned_crowd_model_on_the_navigation_robot_side()
     from sigp_torch.checkpoint import read_checkpoint
     from sigp_torch.sim.controllers import EpisodeInfo, SIGPController
 
-    ctrl = SIGPController("sigp", checkpoint="default", overrides={"safety_margin": 0.2})
+    ctrl = SIGPController("sigp", checkpoint="default", overrides={"safety_margin": 0.15})
     import numpy as np
 
     info = EpisodeInfo(scenario="t", seed=0, sim_dt=0.25, time_limit=10.0, robot_start=np.zeros(2),
@@ -80,7 +80,7 @@ def test_checkpoint_gives_the_learned_crowd_model_on_the_navigation_robot_side()
     stored = read_checkpoint(None)
     nav = SIGPConfig()
     assert cfg.robot_laterals == nav.robot_laterals and cfg.robot_speeds == nav.robot_speeds
-    assert cfg.safety_margin == 0.2 and cfg.max_speed == 1.0
+    assert cfg.safety_margin == 0.15 and cfg.max_speed == 1.0
     assert list(cfg.ped_flex_scales) == pytest.approx(stored["config"]["ped_flex_scales"])
     assert type(planner.proposer).__name__ == "LearnedProposer"
     for k, v in stored["state_dict"].items():

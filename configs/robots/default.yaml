@@ -5,4 +5,4 @@ kinematics: holonomic     # holonomic | unicycle
 radius: 0.3               # m, body radius
 max_speed: 1.0            # m/s
 max_acceleration: null    # m/s^2; null = not limited
-safety_margin: 0.25       # m, added to the contact distance in the planner
+safety_margin: 0.2        # m, added to the contact distance in the planner (chosen at the tuning seeds)
