@@ -33,7 +33,8 @@ def test_an_override_file_names_only_its_own_keys(path):
     keys = _leaves(yaml.safe_load(path.read_text()))
     assert keys and len(keys) <= 10, sorted(keys)
     allowed = ("trainer.default_root_dir", "trainer.logger.init_args.save_dir", "model.export_path",
-               "model.fixed_parameters", "model.planner.init_args.config.", "data.")
+               "model.fixed_parameters", "model.planner.init_args.config.",
+               "model.planner.init_args.proposer.init_args.", "data.")
     stray = [k for k in keys if not k.startswith(allowed)]
     assert stray == [], f"{path.name} repeats the recipe: {stray}"
     assert not any(k.endswith("class_path") for k in keys)

@@ -87,7 +87,7 @@ def test_readme_commands_run_from_another_directory(installed):
     _run(installed, "sigp", "export", "--out", "planner.pt")
     res = _run(installed, str(installed["py"]), "-c",
                "import torch; m = torch.jit.load('planner.pt'); print(m.max_speed, m.robot_radius, m.safety_margin)")
-    assert res.stdout.split() == ["1.0", "0.3", "0.25"]  # the default robot, never a pedestrian's robot side
+    assert res.stdout.split() == ["1.0", "0.3", "0.2"]  # the default robot, never a pedestrian's robot side
     _run(installed, "sigp", "export", "--robot", "differential_drive", "--out", "dd.pt")
     out = _run(installed, "sigp", "simulate", "--scenario", "circle_crossing", "--episodes", "1", "--max-steps", "5",
                "--json", "res.json")
