@@ -15,6 +15,14 @@ from .scenario_base import EpisodeLayout, Scenario, _far_enough, _place
 __all__ = ["CircleCrossing", "SquareCrossing", "Corridor"]
 
 
+def _crossers_layout(sc: "CircleCrossing | SquareCrossing", propose, rs, rg) -> EpisodeLayout:
+    """Place ``sc.num_humans`` crossers drawn by ``propose`` clear of each other and of the robot's
+    start and goal, and lay the episode out (circle and square crossing share it)."""
+    starts, goals = _place(propose, sc.num_humans, 2 * sc.human_radius + sc.spawn_margin, [rs, rg],
+                           sc.start_clearance, sc.max_attempts, sc.name or sc.kind)
+    return sc._layout(rs, rg, starts, goals)
+
+
 @dataclass(frozen=True)
 class CircleCrossing(Scenario):
     """CrowdNav circle crossing: humans start on a circle (random angle plus a
@@ -38,16 +46,7 @@ class CircleCrossing(Scenario):
             p = R * np.array([math.cos(a), math.sin(a)]) + rng.uniform(-self.jitter, self.jitter, 2)
             return p, -p
 
-        starts, goals = _place(
-            propose,
-            self.num_humans,
-            2 * self.human_radius + self.spawn_margin,
-            [rs, rg],
-            self.start_clearance,
-            self.max_attempts,
-            self.name or self.kind,
-        )
-        return self._layout(rs, rg, starts, goals)
+        return _crossers_layout(self, propose, rs, rg)
 
 
 @dataclass(frozen=True)
@@ -72,16 +71,7 @@ class SquareCrossing(Scenario):
             g = np.array([-sign * rng.uniform(0.0, w / 2), rng.uniform(-w / 2, w / 2)])
             return p, g
 
-        starts, goals = _place(
-            propose,
-            self.num_humans,
-            2 * self.human_radius + self.spawn_margin,
-            [rs, rg],
-            self.start_clearance,
-            self.max_attempts,
-            self.name or self.kind,
-        )
-        return self._layout(rs, rg, starts, goals)
+        return _crossers_layout(self, propose, rs, rg)
 
 
 @dataclass(frozen=True)
