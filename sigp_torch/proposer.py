@@ -137,11 +137,9 @@ class LearnedProposer(nn.Module):
         super().__init__()
         if num_intents < 1 or hidden < 1 or depth < 1 or history < 1:
             raise ValueError("LearnedProposer: num_intents, hidden, depth and history must be >= 1")
-        if not prior_temperature >= 0.0:
-            raise ValueError(f"LearnedProposer: prior_temperature must be >= 0, got {prior_temperature}")
+        self.prior_temperature = self._checked_temperature(prior_temperature)
         if scene_speed and not speed_normalised:
             raise ValueError("LearnedProposer: scene_speed needs speed_normalised=True")
-        self.prior_temperature = float(prior_temperature)
         self.scene_speed = bool(scene_speed)
         self.num_intents = int(num_intents)
         self.history = int(history)
@@ -153,8 +151,7 @@ class LearnedProposer(nn.Module):
                             "history": int(history), "social": bool(social), "social_hidden": int(social_hidden),
                             "social_range": float(social_range), "horizon_s": float(horizon_s),
                             "speed_normalised": bool(speed_normalised)}
-        if self.prior_temperature != 1.0:  # checkpoints of the default read as before
-            self.spec_kwargs["prior_temperature"] = self.prior_temperature
+        self.set_prior_temperature(self.prior_temperature)
         if self.scene_speed:  # written only when on: older checkpoints' specs read as before
             self.spec_kwargs["scene_speed"] = True
         n_in = 3 * self.history + 2
@@ -209,13 +206,18 @@ class LearnedProposer(nn.Module):
         return shapes
 
     def set_prior_temperature(self, temperature: float) -> None:
-        """Set ``prior_temperature`` (saved with the proposer's spec)."""
-        if not temperature >= 0.0:
-            raise ValueError(f"LearnedProposer: prior_temperature must be >= 0, got {temperature}")
-        self.prior_temperature = float(temperature)
+        """Set ``prior_temperature`` (saved with the proposer's spec; not written when 1,
+        so that checkpoints of the default read as before)."""
+        self.prior_temperature = self._checked_temperature(temperature)
         self.spec_kwargs.pop("prior_temperature", None)
         if self.prior_temperature != 1.0:
             self.spec_kwargs["prior_temperature"] = self.prior_temperature
+
+    @staticmethod
+    def _checked_temperature(temperature: float) -> float:
+        if not temperature >= 0.0:
+            raise ValueError(f"LearnedProposer: prior_temperature must be >= 0, got {temperature}")
+        return float(temperature)
 
     def spec(self) -> Dict[str, object]:
         """Plain description (for checkpoints): ``{"name": "learned", "kwargs": {...}}``."""
