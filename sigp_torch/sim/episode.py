@@ -73,6 +73,8 @@ class EpisodeResult:
     # every planner must collide in the first second (:mod:`.unwinnable`); also metrics.unwinnable
     unwinnable: bool = False
     unwinnable_reason: Optional[str] = None
+    # replay: the collision was with a person who appeared within reach (:func:`.unwinnable.check_blindside`)
+    blindsided_reason: Optional[str] = None
     # replay: the replaced person's own recorded walk (the ``human`` row) at the states
     human: Optional[EpisodeMetrics] = None
     human_pos: Optional[np.ndarray] = None
@@ -88,6 +90,7 @@ class EpisodeResult:
             "status": self.status,
             **self.metrics.to_dict(),
             "unwinnable_reason": self.unwinnable_reason,
+            "blindsided_reason": self.blindsided_reason,
             "error_message": self.error,
         }
         if self.info:
@@ -344,10 +347,13 @@ class EpisodeRunner:
             goal_tolerance=tol, time_limit=lay.time_limit, present=self.present[sl],
             plan_times=pt, error=error is not None,
         )
-        from .unwinnable import check_layout  # noqa: PLC0415 (lazy: python -m sigp_torch.sim.unwinnable)
+        from .unwinnable import check_blindside, check_layout  # noqa: PLC0415 (lazy: python -m ...unwinnable)
 
         reach = check_layout(scn, lay, visible=self.visible)
         metrics.unwinnable = reach.unwinnable
+        blind = check_blindside(scn, lay, self.robot_pos[sl], metrics.end_step,
+                                metrics.collision and not reach.unwinnable)
+        metrics.blindsided = blind.unwinnable
         human = human_pos = None
         if lay.reference is not None:
             human, human_pos, ref_length = human_episode(scn, lay)
@@ -378,6 +384,7 @@ class EpisodeRunner:
             traceback=traceback,
             unwinnable=reach.unwinnable,
             unwinnable_reason=reach.reason,
+            blindsided_reason=blind.reason,
             human=human,
             human_pos=human_pos,
         )

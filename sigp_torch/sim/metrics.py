@@ -32,6 +32,11 @@ Definitions (per episode):
   (NaN otherwise, and when the reference is not positive).
 * unwinnable (set by the harness, :mod:`.unwinnable`): every planner must
   collide within the first second.
+* blindsided (set by the harness, replay only,
+  :func:`.unwinnable.check_blindside`): the collision was with a person whose
+  recorded track began less than a second before it, within reach of the
+  robot (from where the robot was when the track began, every motion
+  collides).
 
 ``stop_at_collision=False`` (the recorded human of a replay episode) evaluates
 up to the goal state (else the last state) even after a collision; the episode
@@ -41,6 +46,8 @@ Aggregates: Wilson score intervals (95 %) for rates, Student-t intervals for
 means (or a percentile bootstrap), pooled median / p95 for planning time.
 Besides the rates over all episodes: ``success_winnable`` /
 ``collision_winnable`` over the episodes not flagged unwinnable;
+``blindsided_count`` and ``collision_foreseeable`` (collisions neither
+unwinnable nor blindsided, over all episodes);
 ``contact_<d>`` (``d`` in :data:`CONTACT_DISTS`, e.g. ``contact_0.21``): share
 of episodes without a controller error whose minimum centre distance is
 ``< d``; ``path_ratio`` (mean) and ``path_ratio_over_1.25`` (share of the
@@ -94,6 +101,7 @@ class EpisodeMetrics:
     min_centre_dist: float = math.nan
     path_ratio: float = math.nan
     unwinnable: bool = False
+    blindsided: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -359,6 +367,9 @@ def aggregate(
     out["winnable_episodes"] = len(winnable)
     for key in ("success", "collision"):
         out[f"{key}_winnable"] = wilson_interval(sum(bool(getattr(e, key)) for e in winnable), len(winnable))
+    out["blindsided_count"] = sum(bool(e.blindsided) for e in episodes)
+    out["collision_foreseeable"] = wilson_interval(
+        sum(bool(e.collision) and not e.unwinnable and not e.blindsided for e in episodes), n)
     for d in dists:
         k = sum(math.isfinite(e.min_centre_dist) and e.min_centre_dist < d for e in ok)
         out[contact_key(d)] = wilson_interval(k, len(ok))

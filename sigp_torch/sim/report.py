@@ -32,7 +32,10 @@ def format_table(summary: dict[str, dict[str, Any]]) -> str:
 
     Columns beyond the CrowdNav ones: ``unwinnable`` (episodes every planner
     must lose, counted in the overall rates), success / collision over the
-    winnable episodes, the path length ratio to the replaced person's own path
+    winnable episodes, ``blindsided`` (replay: collisions with a person whose
+    track began within reach less than a second before, see
+    :func:`.unwinnable.check_blindside`) and the collisions that were neither
+    (over all episodes), the path length ratio to the replaced person's own path
     (mean over successes) and the share of those above 1.25, and the shares of
     episodes with a centre distance below 0.21 m and 0.3 m.
     """
@@ -41,7 +44,7 @@ def format_table(summary: dict[str, dict[str, Any]]) -> str:
     ratio_key = f"path_ratio_over_{PATH_RATIO_THRESHOLD:g}"
     head = [
         "planner", "episodes", "success", "collision", "timeout", "errors", "unwinnable",
-        "success (winnable)", "collision (winnable)", "nav time (s)", "min gap (m)", "discomfort",
+        "success (winnable)", "collision (winnable)", "blindsided", "collision (foreseeable)", "nav time (s)", "min gap (m)", "discomfort",
         "path (m)", "path ratio", f"ratio > {PATH_RATIO_THRESHOLD:g}",
         *(f"contact < {d:g} m" for d in CONTACT_DISTS), "freezing", "plan ms (median / p95)",
     ]
@@ -59,6 +62,8 @@ def format_table(summary: dict[str, dict[str, Any]]) -> str:
             str(s.get("unwinnable_count", 0)),
             _fmt(s.get("success_winnable")),
             _fmt(s.get("collision_winnable")),
+            str(s.get("blindsided_count", 0)),
+            _fmt(s.get("collision_foreseeable")),
             _fmt(s["nav_time"]),
             _fmt(s["min_gap"]),
             _fmt(s["discomfort"]),

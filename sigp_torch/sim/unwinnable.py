@@ -55,6 +55,7 @@ __all__ = [
     "check_layout",
     "episode_layout",
     "unwinnable_share",
+    "check_blindside",
     "DEFAULT_HORIZON",
 ]
 
@@ -235,6 +236,67 @@ def check_layout(
     else:
         reason = f"every robot motion collides by t={t:.2f} s ({label}s within reach: {', '.join(names)})"
     return ReachCheck(True, t, people, reason, threatened=True)
+
+
+def check_blindside(
+    scenario: "Scenario",
+    layout: "EpisodeLayout",
+    robot_pos: np.ndarray,
+    end_step: int,
+    collision: bool,
+    *,
+    horizon: float = DEFAULT_HORIZON,
+    resolution: float = 0.01,
+) -> ReachCheck:
+    """Was the episode's collision with someone who *appeared* within reach?
+
+    Replay only (recorded tracks begin and end during an episode; other
+    crowds are present from the start, so nothing is flagged). The episode
+    is *blindsided* when it ended in a collision at state ``end_step`` with a
+    person whose track began at a state ``k0 >= 1`` less than ``horizon``
+    seconds before, and from the robot's position at state ``k0`` (where it
+    was when that person first existed: a position chosen without knowing of
+    them) every motion within the speed limit collides with someone (the
+    recorded tracks) by state ``k0 + K``,
+    ``K = floor(horizon / dt)`` (:func:`trapped_state`, the same sound grid
+    relaxation; an overlap at ``k0`` itself counts), while without that
+    person some motion stays clear (so the people the robot could see were
+    not what trapped it): no planner in its place could have avoided it. Unlike
+    ``unwinnable`` (the layout alone), this depends on where the robot was.
+    ``robot_pos (>= end_step + 1, 2)``: the robot's states.
+    """
+    horizon = _positive(horizon, "horizon", allow_zero=True)
+    if not collision or layout.tracks is None:
+        return ReachCheck(False)
+    dt = float(scenario.dt)
+    kc = int(end_step)
+    K = int(math.floor(horizon / dt + 1e-9))
+    rp = np.asarray(robot_pos, float)
+    if rp.ndim != 2 or rp.shape[1] != 2 or rp.shape[0] <= kc:
+        raise ValueError(f"robot_pos must have shape (>= {kc + 1}, 2), got {rp.shape}")
+    rr = float(scenario.robot.radius)
+    rsum = rr + np.asarray(layout.human_radii, float)
+    pos_c, pr_c = track_positions(layout.tracks, np.array([kc * dt]))
+    hit_now = pr_c[0] & (np.linalg.norm(pos_c[0] - rp[kc], axis=-1) < rsum)
+    ids = layout.info.get("ped_ids")
+    label = "ped" if ids is not None and len(ids) == layout.num_humans else "person"
+    for i in np.flatnonzero(hit_now):
+        t0 = float(layout.tracks[i][0][0])  # the track's first time
+        k0 = int(math.ceil(t0 / dt - 1e-9))  # the first state at which it is present
+        if k0 < 1 or (kc - k0) * dt >= horizon - 1e-9:
+            continue
+        times = (k0 + np.arange(K + 1)) * dt
+        pos, pr = track_positions(layout.tracks, times)
+        step = float(scenario.robot.max_speed) * dt
+        hit = trapped_state(rp[k0], pos, pr, rsum, step, resolution)
+        without = pr.copy()
+        without[:, i] = False
+        if hit is not None and trapped_state(rp[k0], pos, without, rsum, step, resolution) is None:
+            name = str(ids[i]) if label == "ped" else str(int(i))
+            reason = (f"{label} {name} appeared at t={k0 * dt:.2f} s within reach: every robot motion from "
+                      f"there collides by t={(k0 + hit[0]) * dt:.2f} s")
+            return ReachCheck(True, (k0 + hit[0]) * dt, (int(i),), reason, threatened=True)
+    return ReachCheck(False)
 
 
 def episode_layout(scenario: "Scenario", seed: int) -> "EpisodeLayout":
