@@ -89,9 +89,13 @@ def expand_flexibility_shared(mean: torch.Tensor, cov: torch.Tensor, intent_logl
     t = mean.shape[-2]
     g = cov.shape[-3]
     batch = list(mean.shape[:-3])
-    mean_k = mean.unsqueeze(-3).expand(batch + [i, s, t, 2]).reshape(batch + [i * s, t, 2])
+    # (a single scale, or a group per intention: the same views in fewer steps)
+    mean_k = mean if s == 1 else mean.unsqueeze(-3).expand(batch + [i, s, t, 2]).reshape(batch + [i * s, t, 2])
     cov_s = cov.unsqueeze(-3) * flex.view(s, 1, 1)  # shape: (..., G, S, T, T)
-    cov_k = cov_s.unsqueeze(-4).expand(batch + [g, i // g, s, t, t]).reshape(batch + [i * s, t, t])
+    if g == i:
+        cov_k = cov_s.reshape(batch + [i * s, t, t])
+    else:
+        cov_k = cov_s.unsqueeze(-4).expand(batch + [g, i // g, s, t, t]).reshape(batch + [i * s, t, t])
     var_k = torch.diagonal(cov_k, dim1=-2, dim2=-1)
     log_w = (intent_loglik.unsqueeze(-1) + log_flex_prior).reshape(batch + [i * s])
     log_w = log_w - torch.logsumexp(log_w, -1, keepdim=True)
@@ -164,30 +168,49 @@ def ped_noise_var(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor
 
 def constant_velocity_estimate_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor, dt: float,
                                      horizon: int, traceable: bool = False, track_noise: float = 0.0,
-                                     noise: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
+                                     noise: Optional[torch.Tensor] = None, k_all: Optional[torch.Tensor] = None
+                                     ) -> Tuple[torch.Tensor, torch.Tensor]:
     """No-goal GP posterior mean now and at the horizon: ``(..., n, 2)`` each (world frame).
 
     ``hyper (4,)`` is ``TimeKernel.hyper()``; ``track_noise``: ``ped_noise_var``;
     ``noise (..., n, m)``: that ``ped_noise_var``, when the caller has it already
-    (the core computes it once per plan for this and ``pedestrian_bases_hyper``)."""
+    (the core computes it once per plan for this and ``pedestrian_bases_hyper``);
+    ``k_all``: ``cv_kernel`` of ``m``, when the caller has it (it depends on no scene)."""
     dtype = history.dtype
     dev = history.device
     m = history.shape[-2]
     ref = last_observed(history, mask)
-    t_hist = history_times(m, dt, dtype, dev)
-    t_fut = future_times(m, horizon, dt, dtype, dev)
+    t_hist, t_two = cv_times(m, horizon, dt, dtype, dev) if k_all is None else (history, history)  # (k_all: unused)
     obs_noise = ped_noise_var(hyper, history, mask, track_noise) if noise is None else noise
-    t_two = torch.stack((t_hist[-1], t_fut[-1]))
     free_mean, _, _ = gp_condition_shared(hyper, t_hist, (history - ref.unsqueeze(-2)).unsqueeze(-3), obs_noise, mask,
-                                          None, t_two, traceable, False)
+                                          None, t_two, traceable, False, k_all)
     return free_mean[..., 0, 0, :] + ref, free_mean[..., 0, 1, :] + ref
+
+
+def cv_times(m: int, horizon: int, dt: float, dtype: torch.dtype, device: torch.device
+             ) -> Tuple[torch.Tensor, torch.Tensor]:
+    """The conditioning ``(m,)`` and prediction times ``(2,)`` (now, the horizon) of
+    ``constant_velocity_estimate_hyper``."""
+    t_hist = history_times(m, dt, dtype, device)
+    t_fut = future_times(m, horizon, dt, dtype, device)
+    return t_hist, torch.stack((t_hist[-1], t_fut[-1]))
+
+
+def ped_bases_times(m: int, horizon: int, dt: float, dtype: torch.dtype, device: torch.device
+                    ) -> Tuple[torch.Tensor, torch.Tensor]:
+    """The conditioning ``(m + 1,)`` (the goal at the horizon, then the history) and
+    prediction times ``(T,)`` of ``pedestrian_bases_hyper``."""
+    t_hist = history_times(m, dt, dtype, device)
+    t_fut = future_times(m, horizon, dt, dtype, device)
+    return torch.cat((t_fut[-1:], t_hist)), t_fut
 
 
 def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: torch.Tensor,
                      dt: float, horizon: int, goals: torch.Tensor, goal_noise: float,
                      flex: torch.Tensor, log_flex_prior: torch.Tensor,
                      log_intent_prior: Optional[torch.Tensor] = None, traceable: bool = False,
-                     track_noise: float = 0.0, noise: Optional[torch.Tensor] = None) -> Bases:
+                     track_noise: float = 0.0, noise: Optional[torch.Tensor] = None,
+                     k_all: Optional[torch.Tensor] = None) -> Bases:
     """Bases of pedestrians from their masked histories and goal proposals.
 
     Args:
@@ -203,6 +226,8 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
         track_noise: weight of the agents' own noise estimate (``ped_noise_var``).
         noise: ``(..., n, m)`` that ``ped_noise_var`` when the caller has it
             already (``None``: computed here from ``track_noise``).
+        k_all: the kernel matrix of ``ped_bases_times`` of ``m`` when the caller
+            has it (``posterior.gp_kernel_all``; it depends on no scene).
 
     Returns:
         ``Bases`` with ``(..., n, K, T, 2)`` means, ``K = I * S``; the weight of
@@ -213,12 +238,11 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     m = history.shape[-2]
     ref = last_observed(history, mask)  # shape: (..., n, 2)
     centred = history - ref.unsqueeze(-2)
-    t_hist = history_times(m, dt, dtype, dev)
-    t_fut = future_times(m, horizon, dt, dtype, dev)
     n_int = goals.shape[-2]
     lead = list(mask.shape[:-1])  # (..., n)
     # the intentions of one pedestrian share times, noises and mask: one factor per pedestrian
-    t_cond = torch.cat((t_fut[-1:], t_hist))  # shape: (C,), C = m + 1
+    # shape: (C,), C = m + 1; (T,) (given the kernel matrix, unused)
+    t_cond, t_fut = ped_bases_times(m, horizon, dt, dtype, dev) if k_all is None else (history, history)
     y_cond = torch.cat(((goals - ref.unsqueeze(-2)).unsqueeze(-2),
                         centred.unsqueeze(-3).expand(lead + [n_int, m, 2])), -2)  # shape: (..., n, I, C, 2)
     goal_var = torch.full(lead + [1], goal_noise * goal_noise, dtype=dtype, device=dev)
@@ -226,7 +250,8 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     n_cond = torch.cat((goal_var, obs_noise), -1)  # shape: (..., n, C)
     c_mask = torch.cat((torch.ones(lead + [1], dtype=torch.bool, device=dev), mask), -1)
     weighted = torch.arange(m + 1, device=dev) > 0  # the history: log p(history | goal)
-    mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, c_mask, weighted, t_fut, traceable)
+    mean, cov, loglik = gp_condition_shared(hyper, t_cond, y_cond, n_cond, c_mask, weighted, t_fut, traceable, True,
+                                            k_all)
     mean = mean + ref.unsqueeze(-2).unsqueeze(-2)  # shape: (..., n, I, T, 2); cov (..., n, T, T)
     if log_intent_prior is not None:
         loglik = loglik + log_intent_prior

@@ -125,15 +125,55 @@ def run_benchmark(sizes=(1, 4, 14, 32, 64, 100), scenes: int = 5, repeats: int =
                 r["star_ge_sampled_on_every_scene"] = all(
                     a >= b - 1e-4 * max(1.0, abs(b)) for a, b in zip(objective["star"], objective["sampled"]))
     prof_scene = random_scene(profile_n, cfg.history, cfg.dt, seed=7)
+    tmp = tempfile.mkdtemp(prefix="sigp_benchmark_")
+    try:  # the exported formats built once (the AOTInductor compile takes 1-2 min), timed twice
+        built: Dict = {}
+        runners = export_runners(star, aoti, tmp, built)
+        sparsity = sparsity_ratios(star, scenes=scenes, runners=runners, built=built)
+        latency = export_latency(star, n=profile_n, sizes=latency_sizes, aoti=aoti, runners=runners, built=built)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return {"threads": threads, "config": cfg.to_dict(), "scenes_per_n": scenes, "rows": rows,
             "profile": {"n": profile_n, "stages_ms": stage_profile(star, prof_scene)},
-            "sparsity": sparsity_ratios(star, scenes=scenes),
-            "export_latency": export_latency(star, n=profile_n, sizes=latency_sizes, aoti=aoti),
-            "torch": torch.__version__}
+            "sparsity": sparsity, "export_latency": latency, "torch": torch.__version__}
+
+
+#: The formats ``sparsity_ratios`` times against the dense pass besides eager ``plan``.
+SPARSITY_FORMATS = ("scripted", "aoti")
+
+
+def export_runners(planner: SIGPPlanner, aoti: bool, tmp: str, info: Dict) -> Dict:
+    """The planner's callables by format: ``"eager"`` (``plan``), ``"scripted"``
+    (TorchScript), ``"exported"`` (``torch.export``, run by ``.module()``) and, with
+    ``aoti``, ``"aoti"`` (AOTInductor, compiled into ``tmp``). What a format
+    records goes into ``info``: ``exported_nodes``, ``aoti_compile_s``, and
+    ``"<name>_ms": None`` with ``"<name>_error"`` for one that cannot be exported
+    (it is then left out of the result)."""
+    from .export import ExportError, export_program, export_torchscript
+    from .export_passes import node_count
+
+    runners = {"eager": planner.plan}
+    program = None
+    for name in ("scripted", "exported", "aoti"):
+        if name == "aoti" and (not aoti or program is None):
+            continue
+        try:
+            if name == "scripted":
+                runners[name] = export_torchscript(planner)
+            elif name == "exported":
+                program = export_program(planner)
+                info["exported_nodes"] = node_count(program)
+                runners[name] = program.module()
+            else:
+                runners[name] = _aoti_runner(planner, info, tmp)
+        except ExportError as err:
+            info[f"{name}_ms"] = None
+            info[f"{name}_error"] = str(err)
+    return runners
 
 
 def sparsity_ratios(planner: SIGPPlanner, n: int = 14, n_large: int = 100, scenes: int = 5,
-                    repeats: int = 20) -> Dict:
+                    repeats: int = 20, runners: Optional[Dict] = None, built: Optional[Dict] = None) -> Dict:
     """Plan time against the dense work it avoids, measured in one run, one thread.
 
     ``plan_over_dense_pass``: median ``plan`` time at ``n`` over the median time
@@ -142,38 +182,74 @@ def sparsity_ratios(planner: SIGPPlanner, n: int = 14, n_large: int = 100, scene
     ``large_over_small``: median plan time at ``n_large`` over that at ``n``,
     with the crowd's area grown with ``n`` (constant density: the scene radius
     scales with ``sqrt(n)``).
+
+    ``runners`` (``export_runners``; ``built`` what it recorded): the formats of
+    ``SPARSITY_FORMATS`` among them (TorchScript, and AOTInductor when it was
+    compiled) are timed on the same scenes as the eager plan and the dense pass,
+    the four alternating call by call, so that a change in the machine's load
+    hits them alike: ``<name>_plan_ms`` and ``<name>_over_dense_pass``, and for a
+    format that could not be built ``<name>_plan_ms: None`` and its
+    ``<name>_error``. ``runs``: timed calls per format at ``n``. The same ratios
+    of the thread's CPU time (``*_cpu_ms``, ``*_over_dense_pass_cpu``: not counting
+    the time other processes of a shared machine hold the core) come with them.
     """
     cfg = planner.config
     old_threads = torch.get_num_threads()
     torch.set_num_threads(1)
+    fmts = {name: fn for name, fn in (runners or {}).items() if name in SPARSITY_FORMATS}
     try:
         def scene_set(size: int):
             radius = 5.0 * (size / n) ** 0.5
-            return [random_scene(size, cfg.history, cfg.dt, seed=31_000 + 97 * size + s, radius=radius)
-                    for s in range(scenes)]
+            return [random_scene(size, cfg.history, cfg.dt, seed=31_000 + 97 * size + s, radius=radius,
+                                 dtype=cfg.torch_dtype) for s in range(scenes)]
 
         reps = max(3, repeats // scenes)
-        plan_ms = {}
+        ts: Dict[str, List[float]] = {name: [] for name in ["eager", "dense"] + list(fmts)}
+        cpu: Dict[str, List[float]] = {name: [] for name in ts}
         with torch.no_grad():
-            for size in (n, n_large):
-                ts: List[float] = []
-                for sc in scene_set(size):
-                    ts += _times(lambda: planner.plan(*sc), reps, warmup=1)
-                plan_ms[size] = 1e3 * statistics.median(ts)
-            ts = []
             for sc in scene_set(n):
                 rh, rg, ph, pm = check_scene(*sc, cfg.torch_dtype)[:4]
                 rb = planner.robot_bases(rh, rg, with_evasive=True)
                 pb = planner.pedestrian_bases(ph, pm)
                 rm = rb.mean.unsqueeze(2).unsqueeze(2)  # shape: (1, L, 1, 1, T, 2)
                 pmn = pb.mean.unsqueeze(1)  # shape: (1, 1, n, K, T, 2)
-                ts += _times(lambda: ((rm - pmn) ** 2).sum(-1), reps * 4, warmup=2)
-            dense_ms = 1e3 * statistics.median(ts)
+                calls = {"eager": lambda: planner.plan(*sc), "dense": lambda: ((rm - pmn) ** 2).sum(-1)}
+                calls.update({name: (lambda fn=fn: fn(*sc)) for name, fn in fmts.items()})
+                for _ in range(2):  # warm-up
+                    for fn in calls.values():
+                        fn()
+                for _ in range(reps):
+                    for name, fn in calls.items():
+                        for _ in range(4 if name == "dense" else 1):  # (the pass is short: more samples)
+                            c0 = time.thread_time()
+                            t0 = time.perf_counter()
+                            fn()
+                            ts[name].append(time.perf_counter() - t0)
+                            cpu[name].append(time.thread_time() - c0)
+            med = {name: 1e3 * statistics.median(v) for name, v in ts.items()}
+            med_cpu = {name: 1e3 * statistics.median(v) for name, v in cpu.items()}
+            large: List[float] = []
+            for sc in scene_set(n_large):
+                large += _times(lambda: planner.plan(*sc), reps, warmup=1)
+            plan_large = 1e3 * statistics.median(large)
     finally:
         torch.set_num_threads(old_threads)
-    return {"n": n, "n_large": n_large, "plan_ms": plan_ms[n], "dense_pass_ms": dense_ms,
-            "plan_over_dense_pass": plan_ms[n] / dense_ms, "plan_large_ms": plan_ms[n_large],
-            "large_over_small": plan_ms[n_large] / plan_ms[n]}
+    dense_ms = med["dense"]
+    out = {"n": n, "n_large": n_large, "plan_ms": med["eager"], "dense_pass_ms": dense_ms,
+           "plan_over_dense_pass": med["eager"] / dense_ms, "plan_large_ms": plan_large,
+           "large_over_small": plan_large / med["eager"], "runs": reps * scenes,
+           "plan_cpu_ms": med_cpu["eager"], "dense_pass_cpu_ms": med_cpu["dense"],
+           "plan_over_dense_pass_cpu": med_cpu["eager"] / med_cpu["dense"]}
+    for name in SPARSITY_FORMATS:
+        if name in fmts:
+            out[f"{name}_plan_ms"] = med[name]
+            out[f"{name}_over_dense_pass"] = med[name] / dense_ms
+            out[f"{name}_plan_cpu_ms"] = med_cpu[name]
+            out[f"{name}_over_dense_pass_cpu"] = med_cpu[name] / med_cpu["dense"]
+        elif built is not None and f"{name}_error" in built:
+            out[f"{name}_plan_ms"] = None
+            out[f"{name}_error"] = built[f"{name}_error"]
+    return out
 
 
 def markdown(result: Dict) -> str:
@@ -197,6 +273,16 @@ def markdown(result: Dict) -> str:
                      f"{sp['plan_over_dense_pass']:.1f}x one dense squared-distance pass over its step pairs "
                      f"({sp['dense_pass_ms']:.2f} ms); n={sp['n_large']} at constant density {sp['plan_large_ms']:.2f} ms "
                      f"= {sp['large_over_small']:.1f}x n={sp['n']}")
+        if "plan_over_dense_pass_cpu" in sp:
+            lines.append(f"Sparsity in thread CPU time: plan {sp['plan_cpu_ms']:.2f} ms = "
+                         f"{sp['plan_over_dense_pass_cpu']:.1f}x the dense pass ({sp['dense_pass_cpu_ms']:.2f} ms)")
+        for name in SPARSITY_FORMATS:
+            if sp.get(f"{name}_plan_ms") is not None:
+                lines.append(f"Sparsity, {name}: plan at n={sp['n']} {sp[f'{name}_plan_ms']:.2f} ms = "
+                             f"{sp[f'{name}_over_dense_pass']:.1f}x the dense pass (the same scenes, alternating; "
+                             f"CPU time {sp[f'{name}_over_dense_pass_cpu']:.1f}x)")
+            elif f"{name}_error" in sp:
+                lines.append(f"Sparsity, {name}: not measured ({sp[f'{name}_error']})")
     lat = result.get("export_latency")
     if lat:
         for size, row in lat.get("by_n", {str(lat["n"]): lat}).items():
@@ -217,7 +303,8 @@ def markdown(result: Dict) -> str:
 
 
 def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: int = 30,
-                   sizes: Tuple[int, ...] = (), aoti: bool = False) -> Dict:
+                   sizes: Tuple[int, ...] = (), aoti: bool = False, runners: Optional[Dict] = None,
+                   built: Optional[Dict] = None) -> Dict:
     """Median milliseconds per plan at ``n`` pedestrians (and at each of
     ``sizes``) on one thread, on the same scenes, for the eager planner
     (``plan``), its TorchScript export, its ``torch.export`` program
@@ -233,32 +320,17 @@ def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: 
     exported (e.g. ``torch.export`` with selection "sampled", or AOTInductor
     without a C++ compiler) gives ``None`` and its reason under ``"<name>_error"``.
     """
-    from .export import ExportError, export_program, export_torchscript
-    from .export_passes import node_count
-
     cfg = planner.config
     old_threads = torch.get_num_threads()
     torch.set_num_threads(1)
     result: Dict = {"n": n, "threads": 1, "scenes": scenes}
     tmp = tempfile.mkdtemp(prefix="sigp_latency_")
     try:
-        runners = {"eager": planner.plan}
-        program = None
-        for name in ("scripted", "exported", "aoti"):
-            if name == "aoti" and (not aoti or program is None):
-                continue
-            try:
-                if name == "scripted":
-                    runners[name] = export_torchscript(planner)
-                elif name == "exported":
-                    program = export_program(planner)
-                    result["exported_nodes"] = node_count(program)
-                    runners[name] = program.module()
-                else:
-                    runners[name] = _aoti_runner(planner, result, tmp)
-            except ExportError as err:
-                result[f"{name}_ms"] = None
-                result[f"{name}_error"] = str(err)
+        if runners is None:
+            runners = export_runners(planner, aoti, tmp, result)
+        else:  # built by the caller (``export_runners``), with what it recorded in ``built``
+            result.update(built or {})
+            runners = {name: fn for name, fn in runners.items() if aoti or name != "aoti"}
         reps = max(3, repeats // scenes)
         by_n: Dict[str, Dict] = {}
         for size in (n,) + tuple(s for s in sizes if s != n):

@@ -22,9 +22,10 @@ from typing import List, NamedTuple, Optional, Tuple
 
 import torch
 
-from .bases import Bases, constant_velocity_estimate_hyper, goal_frame, \
+from .bases import Bases, constant_velocity_estimate_hyper, cv_times, goal_frame, ped_bases_times, \
     ped_noise_var, pedestrian_bases_hyper, robot_bases_hyper
-from .fallback_bases import escape_bases_hyper, escape_moves, evasive_bases_of, evasive_posterior
+from .fallback_bases import escape_bases_hyper, escape_moves, evasive_bases_of, evasive_factor, evasive_posterior
+from .posterior import gp_kernel_all
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
 from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
 from .plan_settings import PlannerParams, PlanSettings, settings_from_config  # noqa: F401 (re-exported)
@@ -51,6 +52,36 @@ class CoreTerms(NamedTuple):
 
 
 # ----------------------------------------------------------------- bases
+def fixed_factors(robot_hyper: torch.Tensor, ped_hyper: torch.Tensor, evasive: torch.Tensor, s: PlanSettings
+                  ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``PlannerParams``' fixed-time factors for settings ``s`` (histories of
+    ``s.robot_history`` and ``s.history`` steps): the evasive moves' and escape
+    lines' ``gp_factor`` (empty without evasive moves) and the pedestrian kernel
+    matrices of the constant-velocity estimate and of the bases. What a plan
+    computes of them is the same; they only spare it the work."""
+    dtype = robot_hyper.dtype
+    dev = robot_hyper.device
+    empty = torch.zeros([0], dtype=dtype, device=dev)
+    chol, v, cov = empty, empty, empty
+    if evasive.shape[0] > 0:
+        moves = as_dtype(evasive, dtype)
+        if s.escape_headings > 0:  # as robot_bases_all conditions them: one call
+            moves = torch.cat((moves, escape_moves(s.escape_headings, s.escape_velocity, s.horizon, s.dt, dtype,
+                                                   dev)[0]))
+        chol, v, cov = evasive_factor(robot_hyper, s.robot_history, s.dt, s.horizon, moves, s.robot_goal_noise, dtype)
+    t_c, t_p = cv_times(s.history, s.horizon, s.dt, dtype, dev)
+    k_cv = gp_kernel_all(ped_hyper, t_c, t_p)
+    t_c, t_p = ped_bases_times(s.history, s.horizon, s.dt, dtype, dev)
+    return chol, v, cov, k_cv, gp_kernel_all(ped_hyper, t_c, t_p)
+
+
+def _kernel_of(k: torch.Tensor, size: int) -> Optional[torch.Tensor]:
+    """``k`` when it is a ``size x size`` matrix (a fixed-time kernel for this call), else None."""
+    if k.dim() == 2 and k.shape[-1] == size:
+        return k
+    return None
+
+
 def pedestrian_inputs(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: torch.Tensor
                       ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """The last ``history`` steps of ``ph (B, n, m, 2)``, ``pm (B, n, m)``, the noise
@@ -65,7 +96,7 @@ def pedestrian_inputs(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: t
     valid = pm.any(-1)  # shape: (B, n)
     noise = ped_noise_var(p.ped_hyper, ph, pm, s.ped_track_noise)
     current, endpoint = constant_velocity_estimate_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, s.traceable,
-                                                         s.ped_track_noise, noise)
+                                                         s.ped_track_noise, noise, _kernel_of(p.ped_k_cv, m + 2))
     return ph, pm, noise, valid, current, endpoint
 
 
@@ -73,8 +104,9 @@ def pedestrian_bases(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: to
                      goals: torch.Tensor, log_prior: torch.Tensor) -> Bases:
     """Pedestrian bases ``(B, n, K, ...)`` from ``pedestrian_inputs``' history, mask and
     noise and the proposer's ``goals (B, n, I, 2)`` and ``log_prior (B, n, I)``."""
+    k_all = _kernel_of(p.ped_k_bases, ph.shape[-2] + 1 + s.horizon)
     return pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
-                                  p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise, noise)
+                                  p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise, noise, k_all)
 
 
 def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor,
@@ -97,8 +129,12 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
         if s.escape_headings > 0:  # the escape lines' covariances in the same conditioning call
             esc_moves = escape_moves(s.escape_headings, s.escape_velocity, s.horizon, s.dt, rh.dtype, rh.device)[0]
             moves = torch.cat((as_dtype(p.evasive, rh.dtype), esc_moves))
+        factor: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = None
+        if p.evasive_chol.dim() == 3 and p.evasive_chol.shape[0] == moves.shape[0] \
+                and p.evasive_chol.shape[-1] == m_r + 2 and p.evasive_v.shape[-1] == s.horizon:
+            factor = (p.evasive_chol, p.evasive_v, p.evasive_cov)  # fixed_factors'
         mean, cov = evasive_posterior(p.robot_hyper, rh, s.dt, s.horizon, moves, s.robot_goal_noise, s.traceable,
-                                      frame)
+                                      frame, factor)
         if s.escape_headings > 0:
             esc_cov = cov[..., n_e:, :, :]
             mean = mean[..., :n_e, :, :]

@@ -153,7 +153,9 @@ class _PlannerCore(nn.Module):
     def _params(self) -> core.PlannerParams:
         return core.PlannerParams(self.robot_hyper, self.ped_hyper, self.robot_flex, self.ped_flex,
                                   self.robot_log_flex_prior, self.ped_log_flex_prior, self.robot_speeds,
-                                  self.robot_laterals, self.evasive_moves, self.noncollision_table)
+                                  self.robot_laterals, self.evasive_moves, self.noncollision_table,
+                                  self.evasive_chol, self.evasive_v, self.evasive_cov, self.ped_k_cv,
+                                  self.ped_k_bases)
 
     def _settings(self) -> core.PlanSettings:
         return core.PlanSettings(self.dt, self.horizon, self.history, self.robot_history, self.max_speed,

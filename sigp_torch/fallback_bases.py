@@ -9,13 +9,13 @@
 
 Both share one GP conditioning when the planner builds them (``core.robot_bases_all``).
 """
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 import torch
 
 from .bases import Bases, expand_flexibility_shared, future_times, goal_frame, history_times
 from .numerics import as_dtype
-from .posterior import gp_condition_shared
+from .posterior import gp_condition_shared, gp_factor
 
 
 def evasive_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,
@@ -53,31 +53,61 @@ def evasive_bases_of(mean: torch.Tensor, cov: torch.Tensor, flex: torch.Tensor, 
 
 def evasive_posterior(hyper: torch.Tensor, history: torch.Tensor, dt: float, horizon: int, moves: torch.Tensor,
                       goal_noise: float, traceable: bool,
-                      frame: Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
+                      frame: Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor],
+                      factor: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = None
                       ) -> Tuple[torch.Tensor, torch.Tensor]:
     """The GP posterior of each move of ``evasive_bases_hyper``: means ``(..., E, T, 2)``
     and covariances ``(..., E, T, T)`` (one factor per move: moves of several kinds
-    may be conditioned in one call, each giving what it gives alone)."""
+    may be conditioned in one call, each giving what it gives alone). ``factor``:
+    ``evasive_factor`` of these moves and of ``history``'s length, if already
+    computed (the planner keeps it: the times do not depend on the scene)."""
     dtype = history.dtype
-    dev = history.device
     m = history.shape[-2]
     cur, _, unit, perp = frame
-    t_hist = history_times(m, dt, dtype, dev)
-    t_fut = future_times(m, horizon, dt, dtype, dev)
     mv = as_dtype(moves, dtype)
     n_e = mv.shape[0]
     offset = unit.unsqueeze(-2) * mv[:, 0:1] + perp.unsqueeze(-2) * mv[:, 1:2]  # shape: (..., E, 2)
     batch = list(cur.shape[:-1])
     bshape = batch + [n_e]
-    t_hit = (t_hist[-1] + mv[:, 2].clamp_min(dt)).expand(bshape)
     centred = (history - cur.unsqueeze(-2)).unsqueeze(-3).expand(bshape + [m, 2])
     y_cond = torch.cat((centred, offset.unsqueeze(-2), offset.unsqueeze(-2)), -2)  # shape: (..., E, C, 2)
+    if factor is None:
+        t_cond, n_cond, t_fut = _evasive_times(hyper, m, dt, horizon, mv, goal_noise, bshape, history.device)
+        mean, cov, _ = gp_condition_shared(hyper, t_cond, y_cond.unsqueeze(-3), n_cond, None, None, t_fut, traceable)
+    else:  # every scene's factor is the same: expanded over the batch
+        c = m + 2
+        t = factor[1].shape[-1]
+        mean, cov, _ = gp_condition_shared(hyper, hyper, y_cond.unsqueeze(-3), hyper, None, None, hyper, traceable,
+                                           True, None, (factor[0].expand(bshape + [c, c]),
+                                                        factor[1].expand(bshape + [c, t]),
+                                                        factor[2].expand(bshape + [t, t])))
+    return mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2), cov  # shape: (..., E, T, 2), (..., E, T, T)
+
+
+def _evasive_times(hyper: torch.Tensor, m: int, dt: float, horizon: int, moves: torch.Tensor, goal_noise: float,
+                   bshape: List[int], dev: torch.device) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``evasive_posterior``'s conditioning times ``(*bshape, C)`` (``C = m + 2``: the
+    history, the move's point at its time, and again at the later of one step after
+    and the end of the horizon), their noises ``(C,)`` and the prediction times ``(T,)``."""
+    dtype = moves.dtype
+    t_hist = history_times(m, dt, dtype, dev)
+    t_fut = future_times(m, horizon, dt, dtype, dev)
+    t_hit = (t_hist[-1] + moves[:, 2].clamp_min(dt)).expand(bshape)
     t_cond = torch.cat((t_hist.expand(bshape + [m]), t_hit.unsqueeze(-1),
                         torch.maximum(t_fut[-1].expand(bshape), t_hit + dt).unsqueeze(-1)), -1)
     n_cond = torch.cat((as_dtype(hyper[3], dtype).expand([m]),
                         torch.full([2], goal_noise * goal_noise, dtype=dtype, device=dev)), -1)  # shape: (C,)
-    mean, cov, _ = gp_condition_shared(hyper, t_cond, y_cond.unsqueeze(-3), n_cond, None, None, t_fut, traceable)
-    return mean.squeeze(-3) + cur.unsqueeze(-2).unsqueeze(-2), cov  # shape: (..., E, T, 2), (..., E, T, T)
+    return t_cond, n_cond, t_fut
+
+
+def evasive_factor(hyper: torch.Tensor, m: int, dt: float, horizon: int, moves: torch.Tensor, goal_noise: float,
+                   dtype: torch.dtype) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``posterior.gp_factor`` of ``evasive_posterior``'s conditioning for a history of
+    ``m`` steps: ``(E, C, C)``, ``(E, C, T)``, ``(E, T, T)`` (its ``factor``)."""
+    mv = as_dtype(moves, dtype)
+    hyper = as_dtype(hyper, dtype)
+    t_cond, n_cond, t_fut = _evasive_times(hyper, m, dt, horizon, mv, goal_noise, [mv.shape[0]], mv.device)
+    return gp_factor(hyper, t_cond, n_cond, t_fut)
 
 
 def escape_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, goal: torch.Tensor, dt: float, horizon: int,

@@ -16,6 +16,18 @@ class PlannerParams(NamedTuple):
     ``(forward m, left m, time s)`` of the fallback moves; table: the
     non-collision table (``overlap.noncollision_table``; any tensor when the
     method is ``"exact"``).
+
+    Fixed-time factors (``core.fixed_factors``: what the GP conditionings whose
+    times and noises do not depend on the scene compute before they read its
+    positions, kept per parameter state; empty tensors: computed per call, as
+    under autograd): evasive_chol ``(E + D, C, C)``, evasive_v ``(E + D, C, T)``,
+    evasive_cov ``(E + D, T, T)`` of the evasive moves and escape lines
+    (``posterior.gp_factor``); ped_k_cv ``(m + 2, m + 2)`` and ped_k_bases
+    ``(m + 1 + T, m + 1 + T)``: the pedestrian kernel matrices of the
+    constant-velocity estimate and of the bases (``posterior.gp_kernel_all``).
+    Used only where their shapes match the call's (else computed), and valid
+    for the settings they were built with (``settings_from_config`` of the
+    planner's config).
     """
 
     robot_hyper: torch.Tensor
@@ -28,6 +40,11 @@ class PlannerParams(NamedTuple):
     robot_laterals: torch.Tensor
     evasive: torch.Tensor
     table: torch.Tensor
+    evasive_chol: torch.Tensor
+    evasive_v: torch.Tensor
+    evasive_cov: torch.Tensor
+    ped_k_cv: torch.Tensor
+    ped_k_bases: torch.Tensor
 
 
 class PlanSettings(NamedTuple):

@@ -159,7 +159,8 @@ class SIGPPlanner(nn.Module):
         while every parameter and buffer is the same tensor, unmodified (its
         version counter and storage unchanged; an optimiser step, ``load_state_dict``
         or ``.to()`` changes them, an in-place write through ``.data`` does not) and
-        the dtype and pointwise method are the same."""
+        the dtype, pointwise method and plan settings (which the fixed-time factors
+        of ``core.fixed_factors`` are computed for) are the same."""
         if torch.is_grad_enabled():
             return self._build_params()
         state = []
@@ -171,7 +172,7 @@ class SIGPPlanner(nn.Module):
                     if t is not None:
                         state.append((t, t._version, t.data_ptr()))
             stack.extend(mod._modules.values())
-        key = (self.config.torch_dtype, self.config.pointwise_method)
+        key = (self.config.torch_dtype, self.config.pointwise_method, self.settings())
         cached = self.__dict__.get("_params_cache")
         if cached is not None and cached[1] == key and len(cached[0]) == len(state) and all(
                 a[0] is b[0] and a[1] == b[1] and a[2] == b[2] for a, b in zip(cached[0], state)):
@@ -181,13 +182,22 @@ class SIGPPlanner(nn.Module):
         return params
 
     def _build_params(self) -> PlannerParams:
+        """Without gradients with the fixed-time factors (``core.fixed_factors``); with
+        gradients without (each call then conditions as it always did: the same
+        operations in the same order, so the same gradients)."""
         cfg = self.config
         dt = cfg.torch_dtype
         table = noncollision_table(dt, self.robot_speeds.device) if cfg.pointwise_method == "table" \
             else self.robot_speeds.new_zeros(0)
-        return PlannerParams(self.robot_kernel.hyper(), self.crowd.kernel.hyper(), self.robot_flex(), self.crowd.flex(),
+        robot_hyper, ped_hyper = self.robot_kernel.hyper(), self.crowd.kernel.hyper()
+        if torch.is_grad_enabled():
+            empty = self.robot_speeds.new_zeros(0)
+            fixed = (empty, empty, empty, empty, empty)
+        else:
+            fixed = core.fixed_factors(robot_hyper, ped_hyper, self.evasive_moves, self.settings())
+        return PlannerParams(robot_hyper, ped_hyper, self.robot_flex(), self.crowd.flex(),
                              torch.log_softmax(self.robot_flex_logits, -1), self.crowd.log_flex_prior(),
-                             self.robot_speeds, self.robot_laterals, self.evasive_moves, table)
+                             self.robot_speeds, self.robot_laterals, self.evasive_moves, table, *fixed)
 
     def settings(self) -> PlanSettings:
         """The core's ``PlanSettings`` of this planner's config."""

@@ -77,7 +77,8 @@ def gp_condition_hyper(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch.
 
 def gp_condition_shared(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch.Tensor, noise_var: torch.Tensor,
                         mask: Optional[torch.Tensor], weighted: Optional[torch.Tensor], t_pred: torch.Tensor,
-                        traceable: bool = False, with_cov: bool = True
+                        traceable: bool = False, with_cov: bool = True, k_all: Optional[torch.Tensor] = None,
+                        factor: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = None
                         ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Posterior of ``R`` 2-D trajectories sharing times, noises and masks.
 
@@ -93,6 +94,11 @@ def gp_condition_shared(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch
         t_pred: ``(..., T)`` prediction times (leading dims broadcast).
         traceable: Cholesky without Python branches (``numerics.cholesky_jitter``).
         with_cov: False skips the covariance (returned as an empty tensor).
+        k_all: the kernel matrix of ``cat(t_cond, t_pred)`` (``gp_kernel_all``)
+            when already computed (the planner keeps those of fixed times).
+        factor: ``gp_factor``'s ``(chol, v, cov)`` of these times, noises and
+            mask when already computed: only the points are solved for (the
+            same values; ``hyper``, ``t_cond``, ``t_pred`` and ``k_all`` unused).
 
     Returns:
         mean ``(..., R, T, 2)``, covariance ``(..., T, T)`` (per coordinate, the
@@ -100,38 +106,33 @@ def gp_condition_shared(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch
         ``gp_condition_hyper`` of that trajectory.
     """
     dtype = y_cond.dtype
-    c = t_cond.shape[-1]
+    c = y_cond.shape[-2]
     r = y_cond.shape[-3]
     lead = list(y_cond.shape[:-3])
-    # one kernel matrix over conditioning and prediction times (the same entries as three calls)
-    t_pred_b = t_pred
-    if t_pred.dim() < t_cond.dim():
-        t_pred_b = t_pred.expand(list(t_cond.shape[:-1]) + [t_pred.shape[-1]])
-    elif t_cond.dim() < t_pred.dim():
-        t_cond = t_cond.expand(list(t_pred.shape[:-1]) + [c])
-    t_all = torch.cat((t_cond, t_pred_b), -1)  # shape: (..., C + T)
-    k_all = time_kernel(t_all, t_all, hyper)
-    k_cc = k_all[..., :c, :c]  # shape: (..., C, C)
-    k_pc = k_all[..., c:, :c]  # shape: (..., T, C)
-    if mask is not None:
-        maskf = mask.to(dtype)  # shape: (..., C)
-        both = maskf.unsqueeze(-1) * maskf.unsqueeze(-2)
-        k_cc = k_cc * both + torch.diag_embed(noise_var * maskf + (1.0 - maskf))
-        y = y_cond * maskf.unsqueeze(-2).unsqueeze(-1)
-        k_pc = k_pc * maskf.unsqueeze(-2)
+    # (the operations in this order: a gradient sums its parts in the order they were built)
+    if factor is None:
+        if k_all is None:
+            k_all = gp_kernel_all(hyper, t_cond, t_pred)
+        chol, k_pc, y = _conditioning(k_all, noise_var, mask, y_cond, traceable)
     else:
-        k_cc = k_cc + torch.diag_embed(noise_var)
-        y = y_cond
-    chol = cholesky_jitter(k_cc, traceable)  # shape: (..., C, C)
+        chol = factor[0]
+        k_all = chol  # (unused)
+        k_pc = chol
+        y = y_cond if mask is None else y_cond * mask.to(dtype).unsqueeze(-2).unsqueeze(-1)
     # the R right-hand sides side by side: (..., C, R * 2)
     y2 = y.transpose(-3, -2).reshape(lead + [c, r * 2])
     alpha = torch.linalg.solve_triangular(chol, y2, upper=False)  # shape: (..., C, 2R)
-    v = torch.linalg.solve_triangular(chol, k_pc.transpose(-1, -2), upper=False)  # shape: (..., C, T)
+    if factor is None:
+        v = torch.linalg.solve_triangular(chol, k_pc.transpose(-1, -2), upper=False)  # shape: (..., C, T)
+    else:
+        v = factor[1]
     vt = v.transpose(-1, -2)
     a3 = alpha.reshape(lead + [c, r, 2]).transpose(-3, -2)  # shape: (..., R, C, 2)
     # broadcast over R (the batched product of gp_condition_hyper, the same sums)
     mean = vt.unsqueeze(-3) @ a3  # shape: (..., R, T, 2)
-    if with_cov:
+    if factor is not None:
+        cov = factor[2]
+    elif with_cov:
         cov = k_all[..., c:, c:] - vt @ v  # shape: (..., T, T)
         cov = 0.5 * (cov + cov.transpose(-1, -2))
     else:
@@ -146,3 +147,50 @@ def gp_condition_shared(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch
         use = weighted.to(dtype)
     loglik = (per_point * use.unsqueeze(-2)).sum(-1)  # shape: (..., R)
     return mean, cov, loglik
+
+
+def gp_kernel_all(hyper: torch.Tensor, t_cond: torch.Tensor, t_pred: torch.Tensor) -> torch.Tensor:
+    """The kernel matrix ``(..., C + T, C + T)`` over conditioning then prediction
+    times that ``gp_condition_shared`` factors (one call: the same entries as three)."""
+    c = t_cond.shape[-1]
+    t_pred_b = t_pred
+    if t_pred.dim() < t_cond.dim():
+        t_pred_b = t_pred.expand(list(t_cond.shape[:-1]) + [t_pred.shape[-1]])
+    elif t_cond.dim() < t_pred.dim():
+        t_cond = t_cond.expand(list(t_pred.shape[:-1]) + [c])
+    t_all = torch.cat((t_cond, t_pred_b), -1)  # shape: (..., C + T)
+    return time_kernel(t_all, t_all, hyper)
+
+
+def _conditioning(k_all: torch.Tensor, noise_var: torch.Tensor, mask: Optional[torch.Tensor], y_cond: torch.Tensor,
+                  traceable: bool) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The Cholesky factor ``(..., C, C)`` of the ``C`` points' covariance (masked
+    points decoupled), ``K_pc (..., T, C)`` and the masked points ``y_cond``."""
+    c = noise_var.shape[-1]
+    k_cc = k_all[..., :c, :c]  # shape: (..., C, C)
+    k_pc = k_all[..., c:, :c]  # shape: (..., T, C)
+    if mask is not None:
+        maskf = mask.to(k_all.dtype)  # shape: (..., C)
+        both = maskf.unsqueeze(-1) * maskf.unsqueeze(-2)
+        k_cc = k_cc * both + torch.diag_embed(noise_var * maskf + (1.0 - maskf))
+        y = y_cond * maskf.unsqueeze(-2).unsqueeze(-1)
+        k_pc = k_pc * maskf.unsqueeze(-2)
+    else:
+        k_cc = k_cc + torch.diag_embed(noise_var)
+        y = y_cond
+    return cholesky_jitter(k_cc, traceable), k_pc, y
+
+
+def gp_factor(hyper: torch.Tensor, t_cond: torch.Tensor, noise_var: torch.Tensor, t_pred: torch.Tensor,
+              traceable: bool = False) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """What ``gp_condition_shared`` computes of points at ``t_cond (..., C)`` with
+    noises ``noise_var (..., C)`` (all present) before it reads their positions:
+    the Cholesky factor ``(..., C, C)``, ``v = chol^-1 K_cp (..., C, T)`` and the
+    posterior covariance ``(..., T, T)``, its ``factor`` argument (the same
+    operations: the same values)."""
+    c = t_cond.shape[-1]
+    k_all = gp_kernel_all(hyper, t_cond, t_pred)
+    chol, k_pc, _ = _conditioning(k_all, noise_var, None, noise_var, traceable)
+    v = torch.linalg.solve_triangular(chol, k_pc.transpose(-1, -2), upper=False)  # shape: (..., C, T)
+    cov = k_all[..., c:, c:] - v.transpose(-1, -2) @ v  # shape: (..., T, T)
+    return chol, v, 0.5 * (cov + cov.transpose(-1, -2))

@@ -66,3 +66,116 @@ def test_robot_errors_still_come_before_mask_errors():
                     torch.float32, local=True)
     with pytest.raises(ValueError, match="peds_mask: expected shape"):
         check_scene(rh[:1], torch.zeros(2), ph, torch.ones(2, 7, dtype=torch.bool), torch.float32, local=True)
+
+
+# ------------------------------------------------- fixed-time factors
+def _without_fixed(p: core.PlannerParams) -> core.PlannerParams:
+    """``p`` with its fixed-time factors emptied: every conditioning computed per call."""
+    empty = p.robot_speeds.new_zeros(0)
+    return p._replace(evasive_chol=empty, evasive_v=empty, evasive_cov=empty, ped_k_cv=empty, ped_k_bases=empty)
+
+
+def _scene(cfg: SIGPConfig, n: int, seed: int, m_r: int, m: int):
+    rh, rg, ph, pm = random_scene(n, max(m, cfg.history), cfg.dt, seed=seed, dtype=cfg.torch_dtype)
+    rh = torch.cat([rh[:1] - 0.3 * (k + 1) for k in reversed(range(max(0, m_r - rh.shape[0])))] + [rh])[-m_r:]
+    ph, pm = ph[:, -m:], pm[:, -m:].clone()
+    if n > 1:
+        pm[1, : m // 2] = False  # a person seen for half the window
+    return check_scene(rh, rg, ph, pm, cfg.torch_dtype, local=True)[:4]
+
+
+@pytest.mark.parametrize("changes", [{}, {"dtype": "float64"}, {"robot_history": 2}, {"escape_headings": 0},
+                                     {"evasive_moves": ()}, {"history": 5, "horizon": 7}, {"robot_retime": 0}])
+def test_fixed_time_factors_give_the_terms_computed_per_call(changes):
+    """The kept factors change no basis, weight or overlap: the same tensors as
+    conditioning every time (bit for bit), also for histories of other lengths
+    (where they do not fit and are not used) and for batches."""
+    cfg = SIGPConfig(**changes)
+    planner = SIGPPlanner(cfg)
+    gen = torch.Generator().manual_seed(5)
+    with torch.no_grad():
+        for prm in planner.parameters():
+            prm.add_(0.1 * torch.randn(prm.shape, generator=gen, dtype=prm.dtype))
+        p, s = planner.params(), planner.settings()
+        assert p.ped_k_cv.shape == (cfg.history + 2,) * 2
+        assert p.ped_k_bases.shape == (cfg.history + 1 + cfg.horizon,) * 2
+        n_moves = len(cfg.evasive_moves) + (cfg.escape_headings if cfg.evasive_moves else 0)
+        assert p.evasive_chol.shape[0] == n_moves
+        plain = _without_fixed(p)
+        for k, (n, m_r, m) in enumerate([(0, cfg.robot_history, cfg.history), (3, cfg.robot_history, cfg.history),
+                                         (9, cfg.robot_history + 1, cfg.history + 2),
+                                         (4, cfg.robot_history, cfg.history - 1)]):
+            rh, rg, ph, pm = _scene(cfg, n, 40 + k, m_r, m)
+            for b in (1, 3):  # one scene, and a batch of three moved apart
+                shift = torch.arange(b, dtype=rh.dtype).view(b, 1, 1) * 0.2
+                args = (rh.expand(b, -1, -1) + shift, rg.expand(b, -1), ph.expand(b, -1, -1, -1) + shift.unsqueeze(1),
+                        pm.expand(b, -1, -1))
+                got, want = [], []
+                for params, out in ((p, got), (plain, want)):
+                    ph_, pm_, noise, valid, cur, end = core.pedestrian_inputs(params, s, args[2], args[3])
+                    goals, log_prior = planner.proposer(ph_, pm_, cur, end)
+                    t = core.joint_terms(params, s, args[0], args[1], ph_, pm_, noise, valid, goals, log_prior,
+                                         True, True)
+                    out += [cur, end, *t.robot, *t.peds, t.log_lambda, t.log_free]
+                for a, w in zip(got, want):
+                    assert a.shape == w.shape and torch.equal(a, w)
+
+
+def test_fixed_time_factors_follow_the_parameters_and_are_left_out_under_autograd():
+    planner = SIGPPlanner(SIGPConfig())
+    with torch.no_grad():
+        before = planner.params()
+        planner.robot_kernel.raw_acceleration.add_(0.3)
+        planner.crowd.kernel.raw_velocity_scale.add_(0.2)
+        after = planner.params()
+    for name in ("evasive_chol", "evasive_v", "evasive_cov", "ped_k_cv", "ped_k_bases"):
+        assert not torch.equal(getattr(before, name), getattr(after, name)), name
+    p = planner.params()  # with gradients: nothing kept (each call conditions as without the factors)
+    assert p.evasive_chol.numel() == 0 and p.ped_k_cv.numel() == 0 and p.ped_k_bases.numel() == 0
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_gp_factor_is_what_the_conditioning_computes(dtype):
+    """``gp_condition_shared`` from a ``gp_factor`` equals it computed in one go (bit
+    for bit), and both equal ``gp_condition_hyper`` trajectory by trajectory."""
+    from sigp_torch.posterior import gp_condition_hyper, gp_condition_shared, gp_factor
+
+    gen = torch.Generator().manual_seed(2)
+    hyper = torch.tensor([4.0, 1.5, 0.2, 0.01], dtype=dtype)
+    t_cond = torch.sort(torch.rand(5, 4, generator=gen, dtype=torch.float64) * 3.0, -1)[0].to(dtype)  # (E, C)
+    t_pred = torch.linspace(3.2, 6.0, 7, dtype=dtype)
+    noise = torch.tensor([0.01, 0.02, 0.05, 0.01], dtype=dtype)
+    y = torch.randn(2, 5, 3, 4, 2, generator=gen, dtype=torch.float64).to(dtype)  # (B, E, R, C, 2)
+    weighted = torch.tensor([False, True, True, False])
+    one = gp_condition_shared(hyper, t_cond.expand(2, 5, 4), y, noise, None, weighted, t_pred)  # as evasive_posterior
+    chol, v, cov = gp_factor(hyper, t_cond, noise, t_pred)
+    shape = [2, 5]
+    factor = (chol.expand(shape + [4, 4]), v.expand(shape + [4, 7]), cov.expand(shape + [7, 7]))
+    two = gp_condition_shared(hyper, t_cond, y, noise, None, weighted, t_pred, False, True, None, factor)
+    for a, b in zip(one, two):
+        assert a.shape == b.shape and torch.equal(a, b)
+    tol = 1e-10 if dtype == torch.float64 else 2e-4
+    for e in range(5):
+        for r in range(3):
+            mean, c, ll = gp_condition_hyper(hyper, t_cond[e], y[1, e, r], noise, torch.ones(4, dtype=torch.bool),
+                                             weighted, t_pred)
+            assert torch.allclose(two[0][1, e, r], mean, rtol=tol, atol=tol)
+            assert torch.allclose(two[1][1, e], c, rtol=tol, atol=tol)
+            assert torch.allclose(two[2][1, e, r], ll, rtol=tol, atol=tol)
+
+
+def test_a_new_config_gets_new_fixed_time_factors():
+    """The kept factors belong to the settings they were built for: a planner whose
+    config is replaced (another step, another goal noise) plans as a fresh one."""
+    import dataclasses
+
+    planner = SIGPPlanner(SIGPConfig())
+    scene = check_scene(*random_scene(5, 8, 0.4, seed=9, radius=2.0), torch.float32, local=True)[:4]
+    with torch.no_grad():
+        planner.terms(*scene)
+        for change in ({"dt": 0.3}, {"robot_goal_noise": 0.2}):
+            planner.config = dataclasses.replace(planner.config, **change)
+            a, b = planner.terms(*scene), SIGPPlanner(planner.config).terms(*scene)
+            for x, y in ((a.peds.mean, b.peds.mean), (a.robot.mean, b.robot.mean), (a.robot.cov, b.robot.cov),
+                         (a.log_lambda, b.log_lambda)):
+                assert torch.equal(x, y)
