@@ -83,7 +83,7 @@ class InferenceConfig:
     overlap_substeps: int = 1
     interaction_weight: float = 2.0
     safety_horizon: float = 1.6
-    max_collision_prob: float = 0.05
+    max_collision_prob: float = 0.1
     risk_margin: float = -1.0
     risk_velocity_std: float = 0.0
     risk_weights: str = "prior"
@@ -185,7 +185,9 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             feasible only if at every step of it the probability of contact
             (within ``contact_distance``) with anybody is at most
             ``max_collision_prob``; the argmax runs over the feasible bases.
-        max_collision_prob: the constraint's bound, in ``(0, 1]``.
+        max_collision_prob: the constraint's bound, in ``(0, 1]``. Default
+            0.1, chosen at the tuning seeds (0.05 before: as safe there and
+            0.2-0.6 s slower in every scenario).
         risk_margin: the margin (m) added to the two radii in the chance
             constraint's contact distance (``< 0``: ``safety_margin``, the
             soft terms' margin).
