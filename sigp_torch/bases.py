@@ -102,6 +102,20 @@ def expand_flexibility_shared(mean: torch.Tensor, cov: torch.Tensor, intent_logl
     return Bases(mean_k, cov_k, var_k, log_w, intent_loglik)
 
 
+def speed_flex_factor(speed: torch.Tensor, offset: torch.Tensor, ref: float) -> torch.Tensor:
+    """The speed-dependent flexibility ``g(s) = ((c + s) / (c + ref))^2`` of speeds
+    ``speed (...)`` (m/s) with offset ``offset`` (``c > 0``, any shape broadcasting
+    against ``speed``): 1 at ``ref``, ``(c / (c + ref))^2`` for a person standing,
+    smooth in ``s`` and ``c``."""
+    return ((offset + speed) / (offset + ref)) ** 2
+
+
+def observed_speed(current: torch.Tensor, endpoint: torch.Tensor, horizon: int, dt: float) -> torch.Tensor:
+    """Speed ``(...)`` (m/s) of the constant-velocity estimate: ``|endpoint - current|``
+    over the horizon's ``horizon * dt`` seconds (``safe_norm``: a zero gradient at rest)."""
+    return safe_norm(endpoint - current) / (float(horizon) * dt)
+
+
 def propose_pedestrian_goals(current: torch.Tensor, endpoint: torch.Tensor,
                              intents: torch.Tensor) -> torch.Tensor:
     """Heuristic goal proposals around the constant-velocity endpoint.
@@ -210,7 +224,7 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
                      flex: torch.Tensor, log_flex_prior: torch.Tensor,
                      log_intent_prior: Optional[torch.Tensor] = None, traceable: bool = False,
                      track_noise: float = 0.0, noise: Optional[torch.Tensor] = None,
-                     k_all: Optional[torch.Tensor] = None) -> Bases:
+                     k_all: Optional[torch.Tensor] = None, cov_scale: Optional[torch.Tensor] = None) -> Bases:
     """Bases of pedestrians from their masked histories and goal proposals.
 
     Args:
@@ -228,6 +242,8 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
             already (``None``: computed here from ``track_noise``).
         k_all: the kernel matrix of ``ped_bases_times`` of ``m`` when the caller
             has it (``posterior.gp_kernel_all``; it depends on no scene).
+        cov_scale: optional ``(..., n)`` factor of each pedestrian's covariances
+            (``speed_flex_factor``; ``None``: 1).
 
     Returns:
         ``Bases`` with ``(..., n, K, T, 2)`` means, ``K = I * S``; the weight of
@@ -255,6 +271,8 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     mean = mean + ref.unsqueeze(-2).unsqueeze(-2)  # shape: (..., n, I, T, 2); cov (..., n, T, T)
     if log_intent_prior is not None:
         loglik = loglik + log_intent_prior
+    if cov_scale is not None:
+        cov = cov * as_dtype(cov_scale, dtype).unsqueeze(-1).unsqueeze(-1)
     return expand_flexibility_shared(mean, cov.unsqueeze(-3), loglik, flex, log_flex_prior)
 
 

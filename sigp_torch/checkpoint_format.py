@@ -94,14 +94,17 @@ def build_proposer(spec: Dict[str, Any], config: SIGPConfig) -> nn.Module:
 def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
     """The checkpoint ``dict`` of ``planner`` (tensors detached, on the CPU).
 
-    The config's flexibility scales are set to the learned ones, so that the
-    config alone describes the model.
+    The config's flexibility scales (and speed offset, ``ped_speed_flex``) are set
+    to the learned ones, so that the config alone describes the model.
     """
     cfg = planner.config
     d = cfg.to_dict()
     with torch.no_grad():
         d["ped_flex_scales"] = [float(v) for v in planner.ped_flex()]
         d["robot_flex_scales"] = [float(v) for v in planner.robot_flex()]
+        offset = planner.crowd.speed_offset()
+        if offset.numel():  # the learned offset of the speed-dependent flexibility
+            d["ped_speed_offset"] = float(offset[0])
     state = {k: v.detach().cpu().clone() for k, v in planner.state_dict().items()}
     return {"format": FORMAT, "version": VERSION, "config": d, "proposer": proposer_spec(planner.proposer),
             "state_dict": state, "meta": dict(meta or {})}

@@ -29,6 +29,9 @@ class CrowdModelConfig:
     ped_flex_scales: Tuple[float, ...] = (0.1, 0.3)
     ped_goal_noise: float = 0.5
     ped_track_noise: float = 0.0
+    ped_speed_flex: bool = False
+    ped_speed_ref: float = 1.3
+    ped_speed_offset: float = 1.0
 
     def __post_init__(self) -> None:
         _check_types(self)
@@ -146,6 +149,15 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             its observations' noise variance is the kernel's plus ``w`` times the
             residual variance of a quadratic fit to its observed history
             (``track_noise.track_noise_var``); 0 (the default): the kernel's alone.
+        ped_speed_flex: speed-dependent flexibility (off by default): each
+            pedestrian's basis covariances are multiplied by
+            ``g(s) = ((c + s) / (c + ped_speed_ref))^2`` of its observed speed
+            ``s`` (m/s, the constant-velocity estimate's displacement over the
+            horizon), ``c > 0`` a learned offset (m/s; ``CrowdModel.speed_offset``,
+            stored raw behind a softplus): a standing person's position spreads
+            less than a walker's. ``ped_speed_ref``: the speed (m/s) at which
+            ``g = 1``; ``ped_speed_offset``: the initial ``c`` (a saved
+            checkpoint's config holds the learned one).
         robot_speeds: fractions of ``max_speed`` (> 0: no standing-still basis,
             which brings back the freezing robot, SIGP.md section 9).
         robot_laterals: lateral via-point offsets (m).
@@ -231,6 +243,9 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
         for name in ("dt", "max_speed", "ped_goal_noise", "robot_goal_noise", "robot_via_noise", "interaction_weight"):
             if not getattr(self, name) > 0:
                 bad(name, "must be > 0")
+        for name in ("ped_speed_ref", "ped_speed_offset"):
+            if not getattr(self, name) > 0:
+                bad(name, "must be > 0 (m/s)")
         for name in ("robot_radius", "ped_radius", "safety_margin", "ped_track_noise"):
             if not getattr(self, name) >= 0:
                 bad(name, "must be >= 0")

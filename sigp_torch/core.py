@@ -11,7 +11,7 @@ proposer module, since TorchScript cannot pass a module to a function)::
 
     ph, pm, noise, valid, current, endpoint = pedestrian_inputs(p, s, ph, pm)
     goals, log_prior = proposer(ph, pm, current, endpoint)
-    terms = joint_terms(p, s, rh, rg, ph, pm, noise, valid, goals, log_prior, True, True)
+    terms = joint_terms(p, s, rh, rg, ph, pm, noise, valid, goals, log_prior, current, endpoint, True, True)
     vel, mean, var, l, k, score, log_z, feasible, risk = select_plan(s, rh, terms, generator)
 
 ``PlannerParams`` holds every learned or tabulated tensor (differentiable when
@@ -22,8 +22,8 @@ from typing import List, NamedTuple, Optional, Tuple
 
 import torch
 
-from .bases import Bases, constant_velocity_estimate_hyper, cv_times, goal_frame, ped_bases_times, \
-    ped_noise_var, pedestrian_bases_hyper, robot_bases_hyper
+from .bases import Bases, constant_velocity_estimate_hyper, cv_times, goal_frame, observed_speed, \
+    ped_bases_times, ped_noise_var, pedestrian_bases_hyper, robot_bases_hyper, speed_flex_factor
 from .fallback_bases import escape_bases_hyper, escape_moves, evasive_bases_of, evasive_factor, evasive_posterior
 from .posterior import gp_kernel_all
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
@@ -100,13 +100,28 @@ def pedestrian_inputs(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: t
     return ph, pm, noise, valid, current, endpoint
 
 
+def ped_speed_scale(p: PlannerParams, s: PlanSettings, current: torch.Tensor, endpoint: torch.Tensor
+                    ) -> Optional[torch.Tensor]:
+    """Each pedestrian's covariance factor ``(B, n)`` of the speed-dependent flexibility
+    (``bases.speed_flex_factor`` of the speed of ``pedestrian_inputs``' constant-velocity
+    estimate), or ``None`` when it is off (``p.ped_speed_offset`` empty)."""
+    if p.ped_speed_offset.shape[0] == 0:
+        return None
+    speed = observed_speed(current, endpoint, s.horizon, s.dt)
+    return speed_flex_factor(speed, as_dtype(p.ped_speed_offset, speed.dtype), s.ped_speed_ref)
+
+
 def pedestrian_bases(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: torch.Tensor, noise: torch.Tensor,
-                     goals: torch.Tensor, log_prior: torch.Tensor) -> Bases:
-    """Pedestrian bases ``(B, n, K, ...)`` from ``pedestrian_inputs``' history, mask and
-    noise and the proposer's ``goals (B, n, I, 2)`` and ``log_prior (B, n, I)``."""
+                     goals: torch.Tensor, log_prior: torch.Tensor, current: torch.Tensor, endpoint: torch.Tensor
+                     ) -> Bases:
+    """Pedestrian bases ``(B, n, K, ...)`` from ``pedestrian_inputs``' history, mask,
+    noise and constant-velocity ``current``, ``endpoint (B, n, 2)`` (the speed-dependent
+    flexibility, ``ped_speed_scale``) and the proposer's ``goals (B, n, I, 2)`` and
+    ``log_prior (B, n, I)``."""
     k_all = _kernel_of(p.ped_k_bases, ph.shape[-2] + 1 + s.horizon)
     return pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
-                                  p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise, noise, k_all)
+                                  p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise, noise, k_all,
+                                  ped_speed_scale(p, s, current, endpoint))
 
 
 def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor,
@@ -257,13 +272,15 @@ def crowd_crowd_overlap(p: PlannerParams, s: PlanSettings, peds: Bases) -> torch
 
 def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor,
                 pm: torch.Tensor, noise: torch.Tensor, valid: torch.Tensor, goals: torch.Tensor,
-                log_prior: torch.Tensor, with_evasive: bool, interaction: bool) -> CoreTerms:
-    """Robot bases, pedestrian bases (``pedestrian_inputs``' ``ph``, ``pm``, ``noise``;
+                log_prior: torch.Tensor, current: torch.Tensor, endpoint: torch.Tensor, with_evasive: bool,
+                interaction: bool) -> CoreTerms:
+    """Robot bases, pedestrian bases (``pedestrian_inputs``' ``ph``, ``pm``, ``noise``,
+    ``current``, ``endpoint``;
     from the proposer's ``goals (B, n, I, 2)``
     and ``log_prior (B, n, I)``), ``beta log Lambda`` and the contact
     probabilities of the safety window; ``interaction=False`` gives zeros."""
     robot = robot_bases_all(p, s, rh, rg, with_evasive)
-    peds = pedestrian_bases(p, s, ph, pm, noise, goals, log_prior)
+    peds = pedestrian_bases(p, s, ph, pm, noise, goals, log_prior, current, endpoint)
     num_regular = p.robot_speeds.shape[0] * p.robot_laterals.shape[0] * p.robot_flex.shape[0]
     if interaction:
         lam, contact = robot_crowd_overlap(p, s, robot, peds, valid, s.safety_steps)

@@ -3,7 +3,10 @@
 One sub-module of ``SIGPPlanner`` (``planner.crowd``) with one sub-config
 (``SIGPConfig.part("crowd")``, a ``CrowdModelConfig``): the pedestrian time
 kernel, the pedestrian flexibility scales ``alpha (S,)`` and their log-prior,
-and the intention proposer (heuristic fan or learned). Loading a checkpoint's
+and the intention proposer (heuristic fan or learned); with
+``ped_speed_flex``, the offset ``c`` of the speed-dependent flexibility
+(``raw_speed_offset``, a parameter only then: other checkpoints' state dicts
+are unchanged). Loading a checkpoint's
 crowd model onto a robot of one's own is ``planner.crowd.load_state_dict(...,
 strict=True)`` plus that sub-config; nothing else of the planner is touched.
 """
@@ -31,7 +34,8 @@ LEGACY_CROWD_KEYS = (("ped_kernel.", "crowd.kernel."), ("raw_ped_flex", "crowd.r
 
 class CrowdModel(nn.Module):
     """Pedestrian kernel, flexibility scales (stored raw, softplus) with their
-    log-prior, and intention proposer.
+    log-prior, intention proposer and (``config.ped_speed_flex``) the offset of
+    the speed-dependent flexibility (stored raw, softplus).
 
     Args:
         config: the crowd part of the planner's config (flexibility scales
@@ -51,10 +55,19 @@ class CrowdModel(nn.Module):
         self.flex_logits = nn.Parameter(torch.zeros(len(config.ped_flex_scales), dtype=dtype))  # shape: (S,)
         self.proposer = proposer if proposer is not None else HeuristicProposer(
             torch.tensor(config.ped_intent_table, dtype=dtype))
+        if config.ped_speed_flex:  # registered only when on: state dicts without it load as before
+            self.raw_speed_offset = nn.Parameter(inv_softplus(torch.tensor([config.ped_speed_offset], dtype=dtype)))
 
     def flex(self) -> torch.Tensor:
         """Flexibility scales ``(S,)``."""
         return nn.functional.softplus(self.raw_flex)
+
+    def speed_offset(self) -> torch.Tensor:
+        """The speed-dependent flexibility's offset ``c`` (m/s) ``(1,)``; ``(0,)`` when it is off."""
+        raw = self._parameters.get("raw_speed_offset")
+        if raw is None:
+            return self.raw_flex.new_zeros(0)
+        return nn.functional.softplus(raw)
 
     def log_flex_prior(self) -> torch.Tensor:
         """Log-prior over the flexibility scales ``(S,)``."""

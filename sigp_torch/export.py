@@ -154,8 +154,8 @@ class _PlannerCore(nn.Module):
         return core.PlannerParams(self.robot_hyper, self.ped_hyper, self.robot_flex, self.ped_flex,
                                   self.robot_log_flex_prior, self.ped_log_flex_prior, self.robot_speeds,
                                   self.robot_laterals, self.evasive_moves, self.noncollision_table,
-                                  self.evasive_chol, self.evasive_v, self.evasive_cov, self.ped_k_cv,
-                                  self.ped_k_bases)
+                                  self.ped_speed_offset, self.evasive_chol, self.evasive_v, self.evasive_cov,
+                                  self.ped_k_cv, self.ped_k_bases)
 
     def _settings(self) -> core.PlanSettings:
         return core.PlanSettings(self.dt, self.horizon, self.history, self.robot_history, self.max_speed,
@@ -166,7 +166,8 @@ class _PlannerCore(nn.Module):
                                  self.interaction_weight, self.selection, self.num_samples, self.seed,
                                  self.safety_steps, self.max_collision_prob, self.risk_weights, self.traceable,
                                  self.risk_contact_distance, self.risk_velocity_std, self.escape_headings,
-                                 self.escape_velocity, self.robot_retime_min, self.ped_track_noise)
+                                 self.escape_velocity, self.robot_retime_min, self.ped_track_noise,
+                                 self.ped_speed_ref)
 
     def _plan(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> Out:
         """The core's plan of checked ``(B, ...)`` inputs."""
@@ -174,7 +175,8 @@ class _PlannerCore(nn.Module):
         s = self._settings()
         ph, pm, noise, valid, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
-        terms = core.joint_terms(p, s, rh, rg, ph, pm, noise, valid, goals, log_prior, True, True)
+        terms = core.joint_terms(p, s, rh, rg, ph, pm, noise, valid, goals, log_prior, current, endpoint, True,
+                                 True)
         gen: Optional[torch.Generator] = None
         if s.selection == "sampled":
             # stateless: a generator seeded with ``seed`` on every call (the

@@ -15,7 +15,8 @@ class PlannerParams(NamedTuple):
     robot_speeds ``(P,)``, robot_laterals ``(Q,)``; evasive ``(E, 3)`` rows
     ``(forward m, left m, time s)`` of the fallback moves; table: the
     non-collision table (``overlap.noncollision_table``; any tensor when the
-    method is ``"exact"``).
+    method is ``"exact"``); ped_speed_offset ``(1,)``: the offset ``c`` (m/s) of the
+    speed-dependent flexibility (``SIGPConfig.ped_speed_flex``), ``(0,)`` when it is off.
 
     Fixed-time factors (``core.fixed_factors``: what the GP conditionings whose
     times and noises do not depend on the scene compute before they read its
@@ -40,6 +41,7 @@ class PlannerParams(NamedTuple):
     robot_laterals: torch.Tensor
     evasive: torch.Tensor
     table: torch.Tensor
+    ped_speed_offset: torch.Tensor
     evasive_chol: torch.Tensor
     evasive_v: torch.Tensor
     evasive_cov: torch.Tensor
@@ -56,7 +58,7 @@ class PlanSettings(NamedTuple):
     contact distance and velocity error (``SIGPConfig``; when they equal
     ``contact_distance`` and 0 its window comes with the overlap);
     ``escape_headings``, ``escape_velocity`` (m/s): the straight-line fallbacks;
-    ``robot_retime_min``, ``ped_track_noise``: those ``SIGPConfig`` fields.
+    ``robot_retime_min``, ``ped_track_noise``, ``ped_speed_ref``: those ``SIGPConfig`` fields.
     """
 
     dt: float
@@ -88,6 +90,7 @@ class PlanSettings(NamedTuple):
     escape_velocity: float
     robot_retime_min: float
     ped_track_noise: float
+    ped_speed_ref: float
 
 
 def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
@@ -103,4 +106,4 @@ def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
                         float(cfg.max_collision_prob), str(cfg.risk_weights), bool(traceable),
                         float(cfg.risk_contact_distance), float(cfg.risk_velocity_std), int(cfg.escape_headings),
                         float(cfg.escape_speed) * float(cfg.max_speed), float(cfg.robot_retime_min),
-                        float(cfg.ped_track_noise))
+                        float(cfg.ped_track_noise), float(cfg.ped_speed_ref))

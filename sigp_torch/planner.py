@@ -197,7 +197,8 @@ class SIGPPlanner(nn.Module):
             fixed = core.fixed_factors(robot_hyper, ped_hyper, self.evasive_moves, self.settings())
         return PlannerParams(robot_hyper, ped_hyper, self.robot_flex(), self.crowd.flex(),
                              torch.log_softmax(self.robot_flex_logits, -1), self.crowd.log_flex_prior(),
-                             self.robot_speeds, self.robot_laterals, self.evasive_moves, table, *fixed)
+                             self.robot_speeds, self.robot_laterals, self.evasive_moves, table,
+                             self.crowd.speed_offset(), *fixed)
 
     def settings(self) -> PlanSettings:
         """The core's ``PlanSettings`` of this planner's config."""
@@ -208,7 +209,7 @@ class SIGPPlanner(nn.Module):
         p, s = self.params(), self.settings()
         ph, pm, noise, _, current, endpoint = core.pedestrian_inputs(p, s, history, mask)
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
-        return core.pedestrian_bases(p, s, ph, pm, noise, goals, log_prior)
+        return core.pedestrian_bases(p, s, ph, pm, noise, goals, log_prior, current, endpoint)
 
     def robot_bases(self, history: torch.Tensor, goal: torch.Tensor, with_evasive: bool = False) -> Bases:
         """Bases ``(B, L, T, 2)`` of the robot from its history ``(B, m, 2)`` (``L + E`` with the evasive ones)."""
@@ -236,7 +237,8 @@ class SIGPPlanner(nn.Module):
         ph, pm, noise, observed, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
         use = observed if valid is None else observed & valid
-        return core.joint_terms(p, s, rh, rg, ph, pm, noise, use, goals, log_prior, with_evasive, interaction)
+        return core.joint_terms(p, s, rh, rg, ph, pm, noise, use, goals, log_prior, current, endpoint, with_evasive,
+                                interaction)
 
     def joint_terms(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor
                     ) -> Tuple[Bases, Bases, torch.Tensor, torch.Tensor]:

@@ -115,7 +115,7 @@ def test_fixed_time_factors_give_the_terms_computed_per_call(changes):
                     ph_, pm_, noise, valid, cur, end = core.pedestrian_inputs(params, s, args[2], args[3])
                     goals, log_prior = planner.proposer(ph_, pm_, cur, end)
                     t = core.joint_terms(params, s, args[0], args[1], ph_, pm_, noise, valid, goals, log_prior,
-                                         True, True)
+                                         cur, end, True, True)
                     out += [cur, end, *t.robot, *t.peds, t.log_lambda, t.log_free]
                 for a, w in zip(got, want):
                     assert a.shape == w.shape and torch.equal(a, w)
