@@ -23,3 +23,26 @@ def rng(request) -> np.random.Generator:
     seed = zlib.crc32(request.node.nodeid.encode())
     torch.manual_seed(seed)
     return np.random.default_rng(seed)
+
+
+@pytest.fixture
+def train_tiny(tmp_path):
+    """``train_tiny(*recipe_yamls) -> Path``: train ``configs/train/tiny.yaml`` with the
+    given recipe overrides (paths relative to the repository) in ``tmp_path`` and
+    return the exported checkpoint (seconds; needs Lightning)."""
+    from pathlib import Path
+
+    pytest.importorskip("lightning")
+    from training.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+
+    def run(*recipes: str) -> Path:
+        export = tmp_path / "tiny.pt"
+        configs = [a for r in ("configs/train/tiny.yaml", *recipes) for a in ("--config", str(root / r))]
+        main(args=["fit", *configs, f"--trainer.default_root_dir={tmp_path}",
+                   f"--trainer.logger.init_args.save_dir={tmp_path}", f"--model.export_path={export}",
+                   "--trainer.enable_progress_bar=false"])
+        return export
+
+    return run

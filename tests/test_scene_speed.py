@@ -150,15 +150,8 @@ def test_scripted_planner_carries_scene_speed():
         assert torch.allclose(x, y, atol=1e-6)
 
 
-def test_tiny_training_with_the_scene_speed_config(tmp_path):
-    pytest.importorskip("lightning")
-    from training.cli import main
-
-    export = tmp_path / "tiny.pt"
-    main(args=["fit", "--config", str(ROOT / "configs/train/tiny.yaml"),
-               "--config", str(ROOT / "configs/train/scene_speed.yaml"),
-               f"--trainer.default_root_dir={tmp_path}", f"--trainer.logger.init_args.save_dir={tmp_path}",
-               f"--model.export_path={export}", "--trainer.enable_progress_bar=false"])
+def test_tiny_training_with_the_scene_speed_config(train_tiny):
+    export = train_tiny("configs/train/scene_speed.yaml")
     kwargs = torch.load(export, weights_only=True)["proposer"]["kwargs"]
     assert kwargs["speed_normalised"] is True and kwargs["scene_speed"] is True
     assert load_planner(export).proposer.scene_speed

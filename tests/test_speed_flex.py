@@ -184,15 +184,8 @@ def test_torchscript_and_export_parity():
     assert res["ok"], f"{res['mismatching']}/{res['scenes']} scenes differ: {res['mismatches']}"
 
 
-def test_tiny_training_with_the_speed_flex_config(tmp_path):
-    pytest.importorskip("lightning")
-    from training.cli import main
-
-    export = tmp_path / "tiny.pt"
-    main(args=["fit", "--config", str(ROOT / "configs/train/tiny.yaml"),
-               "--config", str(ROOT / "configs/train/speed_flex.yaml"),
-               f"--trainer.default_root_dir={tmp_path}", f"--trainer.logger.init_args.save_dir={tmp_path}",
-               f"--model.export_path={export}", "--trainer.enable_progress_bar=false"])
+def test_tiny_training_with_the_speed_flex_config(train_tiny):
+    export = train_tiny("configs/train/speed_flex.yaml")
     data = torch.load(export, weights_only=True)
     assert data["config"]["ped_speed_flex"] is True
     raw = data["state_dict"]["crowd.raw_speed_offset"]
