@@ -159,6 +159,25 @@ def test_save_load_round_trip(tmp_path):
     assert torch.equal(a.velocity, b.velocity) and torch.equal(a.score, b.score)
 
 
+def test_crowd_load_given_an_offset_or_scales_keeps_them(tmp_path):
+    # load_crowd_model with a crowd field that sets a learned parameter (VALUE_FIELDS) plans
+    # with the given value, so that the config and the model agree; the rest stays learned.
+    p = _planner(True, offset=0.4, dtype="float32")
+    with torch.no_grad():
+        p.crowd.raw_speed_offset.fill_(-0.3)  # learned 0.554
+        p.crowd.raw_flex.add_(0.2)
+    path = save_planner(p, tmp_path / "sf.pt")
+    q = load_crowd_model(path, ped_speed_offset=2.0)
+    assert q.config.ped_speed_offset == 2.0
+    assert float(q.crowd.speed_offset()[0]) == pytest.approx(2.0, rel=1e-6)
+    assert torch.equal(q.crowd.raw_flex, p.crowd.raw_flex)
+    q = load_crowd_model(path, ped_flex_scales=(0.2, 0.5))
+    assert torch.allclose(q.crowd.flex(), torch.tensor([0.2, 0.5]), rtol=1e-6)
+    assert torch.allclose(q.crowd.log_flex_prior(), torch.full((2,), -math.log(2.0)))
+    assert torch.equal(q.crowd.raw_speed_offset, p.crowd.raw_speed_offset)
+    assert torch.equal(load_crowd_model(path).crowd.raw_speed_offset, p.crowd.raw_speed_offset)
+
+
 def test_option_changes_the_plan_inputs_it_should():
     """On with a small offset, a standing person's bases are tighter than off: the
     factor reaches the planner's overlap (log Lambda differs)."""
