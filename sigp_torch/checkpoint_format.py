@@ -276,20 +276,10 @@ def validate_checkpoint(data: Any, planner_cls: Type[nn.Module], source: str = "
     return cfg
 
 
-#: Crowd config fields that set a learned parameter's value (the planner's state-dict keys
-#: they initialise): ``load_crowd_model`` given one keeps the given value instead of the
+#: Crowd config fields that set a learned parameter's value (the crowd model's state-dict
+#: keys they initialise): ``load_crowd_model`` given one keeps the given value instead of the
 #: stored one (flexibility scales with a uniform prior over them), so config and model agree.
-VALUE_FIELDS = {"ped_flex_scales": ("crowd.raw_flex", "crowd.flex_logits"),
-                "ped_speed_offset": ("crowd.raw_speed_offset",)}
-
-
-def _given_values(config_changes: Dict[str, Any], own: Dict[str, torch.Tensor], prefix: str = ""
-                  ) -> Dict[str, torch.Tensor]:
-    """The entries of ``own`` (a fresh planner's state dict, keys without ``prefix``) that the
-    ``VALUE_FIELDS`` among ``config_changes`` set."""
-    keys = [k[len(prefix):] for f in config_changes if f in VALUE_FIELDS for k in VALUE_FIELDS[f]
-            if k.startswith(prefix)]
-    return {k: own[k] for k in keys if k in own}
+VALUE_FIELDS = {"ped_flex_scales": ("raw_flex", "flex_logits"), "ped_speed_offset": ("raw_speed_offset",)}
 
 
 def planner_from_dict(data: Dict[str, Any], planner_cls: Type[nn.Module], **config_changes: Any) -> Any:
@@ -352,7 +342,8 @@ def load_crowd_model(path: Optional[PathLike], planner_cls: Type[nn.Module], con
     prefix = CROWD_MODULE + "."
     state = {k[len(prefix):]: v for k, v in data["state_dict"].items() if k.startswith(prefix)}
     own = planner.crowd.state_dict()
-    state.update(_given_values(config_changes, own, prefix))  # e.g. given scales, a uniform prior over them
+    # given scales (with a uniform prior over them) or offset: the fresh model's values
+    state.update({k: own[k] for f in config_changes for k in VALUE_FIELDS.get(f, ()) if k in own})
     bad = sorted(prefix + k for k, v in state.items() if k not in own or own[k].shape != v.shape)
     if bad:
         raise ValueError(f"load_crowd_model: the crowd model of {path or 'the default checkpoint'} does not fit "

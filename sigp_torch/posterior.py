@@ -133,8 +133,7 @@ def gp_condition_shared(hyper: torch.Tensor, t_cond: torch.Tensor, y_cond: torch
     if factor is not None:
         cov = factor[2]
     elif with_cov:
-        cov = k_all[..., c:, c:] - vt @ v  # shape: (..., T, T)
-        cov = 0.5 * (cov + cov.transpose(-1, -2))
+        cov = _posterior_cov(k_all, v, vt)  # shape: (..., T, T)
     else:
         cov = torch.zeros([0], dtype=dtype, device=y_cond.device)
     if weighted is None:
@@ -188,9 +187,15 @@ def gp_factor(hyper: torch.Tensor, t_cond: torch.Tensor, noise_var: torch.Tensor
     the Cholesky factor ``(..., C, C)``, ``v = chol^-1 K_cp (..., C, T)`` and the
     posterior covariance ``(..., T, T)``, its ``factor`` argument (the same
     operations: the same values)."""
-    c = t_cond.shape[-1]
     k_all = gp_kernel_all(hyper, t_cond, t_pred)
     chol, k_pc, _ = _conditioning(k_all, noise_var, None, noise_var, traceable)
     v = torch.linalg.solve_triangular(chol, k_pc.transpose(-1, -2), upper=False)  # shape: (..., C, T)
-    cov = k_all[..., c:, c:] - v.transpose(-1, -2) @ v  # shape: (..., T, T)
-    return chol, v, 0.5 * (cov + cov.transpose(-1, -2))
+    return chol, v, _posterior_cov(k_all, v, v.transpose(-1, -2))
+
+
+def _posterior_cov(k_all: torch.Tensor, v: torch.Tensor, vt: torch.Tensor) -> torch.Tensor:
+    """The posterior covariance ``(..., T, T)`` of the prediction times, symmetrised:
+    ``K_pp - v^T v`` with ``v (..., C, T)``, ``vt`` its transpose."""
+    c = v.shape[-2]
+    cov = k_all[..., c:, c:] - vt @ v
+    return 0.5 * (cov + cov.transpose(-1, -2))

@@ -192,6 +192,15 @@ def human_paths(scenario: "Scenario", layout: "EpisodeLayout", steps: int) -> tu
     return pos, np.ones((steps + 1, n), bool)
 
 
+def _people_names(layout: "EpisodeLayout", people) -> tuple[str, list[str]]:
+    """How a reason names ``people`` (indices into the layout's people): ``("ped", the
+    recording's ped ids)`` in replay, else ``("person", the indices)``."""
+    ids = layout.info.get("ped_ids")  # replay: the recording's ped ids
+    if ids is not None and len(ids) == layout.num_humans:
+        return "ped", [str(ids[i]) for i in people]
+    return "person", [str(int(i)) for i in people]
+
+
 def check_layout(
     scenario: "Scenario",
     layout: "EpisodeLayout",
@@ -227,9 +236,7 @@ def check_layout(
         return ReachCheck(False, threatened=threatened)
     k, people = hit
     t = k * dt
-    ids = layout.info.get("ped_ids")  # replay: the recording's ped ids
-    label = "ped" if ids is not None and len(ids) == layout.num_humans else "person"
-    names = [str(ids[i]) if label == "ped" else str(i) for i in people]
+    label, names = _people_names(layout, people)
     if k == 0:
         d = float(np.min(np.linalg.norm(pos[0, list(people)] - layout.robot_start, axis=1)))
         reason = f"{label} {names[0]} overlaps the robot at t=0 (centre distance {d:.2f} m)"
@@ -278,8 +285,7 @@ def check_blindside(
     rsum = rr + np.asarray(layout.human_radii, float)
     pos_c, pr_c = track_positions(layout.tracks, np.array([kc * dt]))
     hit_now = pr_c[0] & (np.linalg.norm(pos_c[0] - rp[kc], axis=-1) < rsum)
-    ids = layout.info.get("ped_ids")
-    label = "ped" if ids is not None and len(ids) == layout.num_humans else "person"
+    step = float(scenario.robot.max_speed) * dt
     for i in np.flatnonzero(hit_now):
         t0 = float(layout.tracks[i][0][0])  # the track's first time
         k0 = int(math.ceil(t0 / dt - 1e-9))  # the first state at which it is present
@@ -287,12 +293,11 @@ def check_blindside(
             continue
         times = (k0 + np.arange(K + 1)) * dt
         pos, pr = track_positions(layout.tracks, times)
-        step = float(scenario.robot.max_speed) * dt
         hit = trapped_state(rp[k0], pos, pr, rsum, step, resolution)
         without = pr.copy()
         without[:, i] = False
         if hit is not None and trapped_state(rp[k0], pos, without, rsum, step, resolution) is None:
-            name = str(ids[i]) if label == "ped" else str(int(i))
+            label, (name,) = _people_names(layout, (int(i),))
             reason = (f"{label} {name} appeared at t={k0 * dt:.2f} s within reach: every robot motion from "
                       f"there collides by t={(k0 + hit[0]) * dt:.2f} s")
             return ReachCheck(True, (k0 + hit[0]) * dt, (int(i),), reason, threatened=True)
