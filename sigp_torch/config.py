@@ -90,6 +90,7 @@ class InferenceConfig:
     risk_margin: float = -1.0
     risk_velocity_std: float = 0.0
     risk_weights: str = "prior"
+    horizon_risk_weight: float = 0.0
     selection: str = "star"
     num_samples: int = 500
     max_enumeration: int = 200_000
@@ -211,6 +212,15 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
         risk_weights: ``"prior"`` (each person's basis weights as observed:
             people cannot react within the window) | ``"conditional"`` (the
             weights conditioned on the robot basis, ``w Lambda^beta``).
+        horizon_risk_weight: ``gamma >= 0`` (opt-in; 0: off): every robot
+            basis's log-weight gains ``gamma sum_i log sum_k w_ik Lambda_lik``,
+            the log-probability, under each person's *prior* basis weights, of
+            no contact over the whole horizon (``core.prior_log_free``). The
+            star argmax lets each person take the basis that suits the robot's
+            best, which is optimistic where people do not react to the robot;
+            this term charges a basis for the contact its prior predictions
+            still expect. Star factorisation unchanged (the term depends on the
+            robot basis only). Measured in the README (navigation results).
         evasive_moves: fallback robot bases ``(forward m, left m, time s)``
             in the goal frame (brake, back off, sidestep); taken only when no
             regular basis is feasible, then the least risky basis of all.
@@ -266,6 +276,8 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             bad("safety_horizon", "must be >= 0 (seconds; 0 turns the chance constraint off)")
         if not 0.0 < self.max_collision_prob <= 1.0:
             bad("max_collision_prob", "must be in (0, 1]")
+        if not 0.0 <= self.horizon_risk_weight < float("inf"):
+            bad("horizon_risk_weight", "must be finite and >= 0 (0 turns it off)")
         if self.risk_weights not in RISK_WEIGHTS:
             bad("risk_weights", f"must be one of {RISK_WEIGHTS}")
         if not all(len(e) == 3 and e[2] > 0 for e in self.evasive_moves):

@@ -270,6 +270,17 @@ def crowd_crowd_overlap(p: PlannerParams, s: PlanSettings, peds: Bases) -> torch
     return _per_step(gap * inv, inv * rho, s.pointwise_method, table).sum(-1)
 
 
+def prior_log_free(log_w_peds: torch.Tensor, log_lambda: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """``sum_i log sum_k w_ik Lambda_lik`` ``(B, L)``: for each robot basis, the log of
+    the product over the ``valid (B, n)`` pedestrians of their prior-weighted
+    non-collision coefficients (``log_w_peds (B, n, K)``, unweighted ``log Lambda
+    (B, L, n, K)``), i.e. what the whole horizon's overlap says about contact when
+    each person keeps to their own prior (``horizon_risk_weight``)."""
+    per_ped = torch.logsumexp(log_w_peds.unsqueeze(1) + log_lambda, -1)  # shape: (B, L, n)
+    per_ped = torch.where(valid.unsqueeze(1), per_ped, torch.zeros_like(per_ped))
+    return per_ped.sum(-1)
+
+
 def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor,
                 pm: torch.Tensor, noise: torch.Tensor, valid: torch.Tensor, goals: torch.Tensor,
                 log_prior: torch.Tensor, current: torch.Tensor, endpoint: torch.Tensor, with_evasive: bool,
@@ -278,12 +289,19 @@ def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.T
     ``current``, ``endpoint``;
     from the proposer's ``goals (B, n, I, 2)``
     and ``log_prior (B, n, I)``), ``beta log Lambda`` and the contact
-    probabilities of the safety window; ``interaction=False`` gives zeros."""
+    probabilities of the safety window; ``interaction=False`` gives zeros.
+    With ``horizon_risk_weight = gamma > 0`` the robot's log-weights gain
+    ``gamma prior_log_free`` (so every selection, the soft plan and training see
+    the same reweighted robot prior)."""
     robot = robot_bases_all(p, s, rh, rg, with_evasive)
     peds = pedestrian_bases(p, s, ph, pm, noise, goals, log_prior, current, endpoint)
     num_regular = p.robot_speeds.shape[0] * p.robot_laterals.shape[0] * p.robot_flex.shape[0]
     if interaction:
         lam, contact = robot_crowd_overlap(p, s, robot, peds, valid, s.safety_steps)
+        if s.horizon_risk_weight > 0.0:
+            robot = Bases(robot.mean, robot.cov, robot.var,
+                          robot.log_w + s.horizon_risk_weight * prior_log_free(peds.log_w, lam, valid),
+                          robot.intent_loglik)
         lam = s.interaction_weight * lam
     else:
         shape = [robot.mean.shape[0], robot.mean.shape[1], peds.mean.shape[1], peds.mean.shape[2]]

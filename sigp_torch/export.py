@@ -167,7 +167,7 @@ class _PlannerCore(nn.Module):
                                  self.safety_steps, self.max_collision_prob, self.risk_weights, self.traceable,
                                  self.risk_contact_distance, self.risk_velocity_std, self.escape_headings,
                                  self.escape_velocity, self.robot_retime_min, self.ped_track_noise,
-                                 self.ped_speed_ref)
+                                 self.ped_speed_ref, self.horizon_risk_weight)
 
     def _plan(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> Out:
         """The core's plan of checked ``(B, ...)`` inputs."""

@@ -58,7 +58,8 @@ class PlanSettings(NamedTuple):
     contact distance and velocity error (``SIGPConfig``; when they equal
     ``contact_distance`` and 0 its window comes with the overlap);
     ``escape_headings``, ``escape_velocity`` (m/s): the straight-line fallbacks;
-    ``robot_retime_min``, ``ped_track_noise``, ``ped_speed_ref``: those ``SIGPConfig`` fields.
+    ``robot_retime_min``, ``ped_track_noise``, ``ped_speed_ref``, ``horizon_risk_weight``: those
+    ``SIGPConfig`` fields.
     """
 
     dt: float
@@ -91,6 +92,7 @@ class PlanSettings(NamedTuple):
     robot_retime_min: float
     ped_track_noise: float
     ped_speed_ref: float
+    horizon_risk_weight: float
 
 
 def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
@@ -106,4 +108,4 @@ def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
                         float(cfg.max_collision_prob), str(cfg.risk_weights), bool(traceable),
                         float(cfg.risk_contact_distance), float(cfg.risk_velocity_std), int(cfg.escape_headings),
                         float(cfg.escape_speed) * float(cfg.max_speed), float(cfg.robot_retime_min),
-                        float(cfg.ped_track_noise), float(cfg.ped_speed_ref))
+                        float(cfg.ped_track_noise), float(cfg.ped_speed_ref), float(cfg.horizon_risk_weight))
