@@ -144,13 +144,15 @@ SPARSITY_FORMATS = ("scripted", "aoti")
 
 def export_runners(planner: SIGPPlanner, aoti: bool, tmp: str, info: Dict) -> Dict:
     """The planner's callables by format: ``"eager"`` (``plan``), ``"scripted"``
-    (TorchScript), ``"exported"`` (``torch.export``, run by ``.module()``) and, with
+    (TorchScript), ``"exported"`` (``torch.export``, run as ``export.load`` runs it:
+    ``export_passes.direct_module``), ``"exported_module"`` (the same program's plain
+    ``.module()``, what ``torch.export.load(path).module()`` gives) and, with
     ``aoti``, ``"aoti"`` (AOTInductor, compiled into ``tmp``). What a format
     records goes into ``info``: ``exported_nodes``, ``aoti_compile_s``, and
     ``"<name>_ms": None`` with ``"<name>_error"`` for one that cannot be exported
     (it is then left out of the result)."""
     from .export import ExportError, export_program, export_torchscript
-    from .export_passes import node_count
+    from .export_passes import direct_module, node_count
 
     runners = {"eager": planner.plan}
     program = None
@@ -163,7 +165,8 @@ def export_runners(planner: SIGPPlanner, aoti: bool, tmp: str, info: Dict) -> Di
             elif name == "exported":
                 program = export_program(planner)
                 info["exported_nodes"] = node_count(program)
-                runners[name] = program.module()
+                runners[name] = direct_module(program)
+                runners["exported_module"] = program.module()
             else:
                 runners[name] = _aoti_runner(planner, info, tmp)
         except ExportError as err:
@@ -308,14 +311,15 @@ def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: 
     """Median milliseconds per plan at ``n`` pedestrians (and at each of
     ``sizes``) on one thread, on the same scenes, for the eager planner
     (``plan``), its TorchScript export, its ``torch.export`` program
-    (``sigp_torch.export``, run by ``.module()``) and, with ``aoti``, its
+    (as ``sigp_torch.export.load`` runs it, ``exported``, and by plain
+    ``.module()``, ``exported_module``) and, with ``aoti``, its
     AOTInductor package (``sigp_torch.export_aoti``; compiled here, its
     compile time in ``aoti_compile_s``). The runners alternate scene by
     scene and call by call, so that a change in the machine's load hits
     every format alike.
 
     Returns ``{"n", "threads": 1, "scenes", "runs", "eager_ms", "scripted_ms",
-    "exported_ms"[, "aoti_ms"], "exported_nodes", "by_n": {str(size): {...}}}``
+    "exported_ms", "exported_module_ms"[, "aoti_ms"], "exported_nodes", "by_n": {str(size): {...}}}``
     (the top-level times are those at ``n``); a format that cannot be
     exported (e.g. ``torch.export`` with selection "sampled", or AOTInductor
     without a C++ compiler) gives ``None`` and its reason under ``"<name>_error"``.

@@ -384,11 +384,15 @@ def save(planner, path: str, fmt: str = "torchscript") -> None:
 
 
 def load(path: str):
-    """Load an exported planner as a callable (any format)."""
+    """Load an exported planner as a callable (any format; a ``torch.export``
+    program as ``export_passes.direct_module``: its module with the ATen calls
+    bound directly, values identical to ``torch.export.load(path).module()``)."""
     try:
         return torch.jit.load(path)
     except Exception:  # noqa: BLE001 - not TorchScript: an AOTInductor package or torch.export
-        return export_aoti.load_package(path) if export_aoti.is_package(path) else torch.export.load(path).module()
+        if export_aoti.is_package(path):
+            return export_aoti.load_package(path)
+        return export_passes.direct_module(torch.export.load(path))
 
 
 from .parity import parity, parity_scene  # noqa: E402,F401  (sigp export --parity; re-exported)

@@ -36,7 +36,17 @@ the nodes whose result is known at export:
 
 All are exact: ``tests/test_export_passes.py`` checks the optimised program
 bit-for-bit against the unoptimised one and against ``SIGPPlanner.plan``.
+
+One more step happens when a program is *loaded* for running in Python
+(``direct_module``, used by ``export.load`` and ``sigp benchmark``): the
+module's graph calls each ATen operator through its ``OpOverload`` object,
+whose ``__call__`` is a Python frame in front of the dispatcher entry it
+holds; ``direct_module`` binds every such node to that entry (a C-level
+``functools.partial`` of ``OpOverload._op``), so the same kernels run in the
+same order with about 1 us less per node. The saved program is unchanged
+(a standard ``ExportedProgram``); only the in-memory module differs.
 """
+import functools
 import operator
 from typing import Dict, List, Set
 
@@ -222,6 +232,24 @@ def drop_nonzero_bounds(ep: ExportedProgram) -> ExportedProgram:
 def optimise(ep: ExportedProgram) -> ExportedProgram:
     """Every pass of this module; values unchanged."""
     return merge_duplicates(fold_constants(drop_nonzero_bounds(drop_noops(ep))))
+
+
+def direct_module(ep: ExportedProgram) -> torch.fx.GraphModule:
+    """``ep.module()`` with each ATen ``OpOverload`` call bound to the operator's
+    dispatcher entry (see the module doc): same kernels, same order, same values,
+    less Python per node. Input-constraint hooks and every other node are kept."""
+    gm = ep.module()
+    for node in gm.graph.nodes:
+        t = node.target
+        if node.op == "call_function" and isinstance(t, torch._ops.OpOverload):
+            direct = functools.partial(t._op)
+            # a name and a module outside ``torch`` make FX emit a global for it
+            # (a ``torch.*`` module would be printed as ``torch.ops.<name>``)
+            direct.__name__ = str(t).replace(".", "_")
+            direct.__module__ = "sigp_torch.direct_aten"
+            node.target = direct
+    gm.recompile()
+    return gm
 
 
 def node_count(ep: ExportedProgram) -> int:

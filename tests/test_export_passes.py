@@ -103,3 +103,33 @@ def test_folding_keeps_random_and_input_dependent_nodes():
     x = torch.randn(3)
     for a, b in zip(ep.module()(x), opt.module()(x)):
         assert torch.equal(a, b)
+
+
+def test_direct_module_is_bit_identical_and_calls_no_opoverload(tmp_path, planner, programs):
+    """``direct_module`` (what ``export.load`` returns for a ``.pt2``) runs the same
+    kernels: every output equals the plain module's bit for bit, and its graph
+    holds no ``OpOverload`` targets any more."""
+    _, opt = programs
+    plain = opt.module()
+    direct = P.direct_module(opt)
+    left = [n.target for n in direct.graph.nodes
+            if n.op == "call_function" and isinstance(n.target, torch._ops.OpOverload)]
+    assert not left
+    assert sum(1 for n in direct.graph.nodes if n.op == "call_function") == P.node_count(opt)
+    with torch.no_grad():
+        for sc in scenes(planner.config, 15, seed=21):
+            for a, b in zip(plain(*sc), direct(*sc)):
+                assert a.dtype == b.dtype and a.shape == b.shape and torch.equal(a, b)
+    torch.export.save(opt, str(tmp_path / "p.pt2"))
+    loaded = E.load(str(tmp_path / "p.pt2"))
+    assert not any(isinstance(n.target, torch._ops.OpOverload) for n in loaded.graph.nodes)
+    with torch.no_grad():
+        for sc in scenes(planner.config, 5, seed=22):
+            for a, b in zip(plain(*sc), loaded(*sc)):
+                assert torch.equal(a, b)
+    # the in-graph input checks and the input spec still speak
+    rh = torch.zeros(2, 2)
+    with pytest.raises(RuntimeError, match="robot_goal: is not finite"):
+        loaded(rh, torch.tensor([float("nan"), 0.0]), torch.zeros(0, 8, 2), torch.zeros(0, 8, dtype=torch.bool))
+    with pytest.raises(Exception):
+        loaded(rh, torch.zeros(2), torch.zeros(1, 4, 2), torch.ones(1, 4, dtype=torch.bool))
