@@ -130,3 +130,21 @@ def test_scripted_and_exported_parity():
 def test_bad_weight_names_the_field(bad):
     with pytest.raises(ValueError, match="horizon_risk_weight"):
         SIGPConfig(horizon_risk_weight=bad)
+
+
+def test_training_terms_carry_the_term():
+    """``learn.joint_terms`` (the training path) gives the planner's regular terms,
+    the reweighted robot log-weights included; with the term off they differ from on."""
+    from sigp_torch.learn import joint_terms
+
+    rh, rg, ph, pm = scene()
+    on = SIGPPlanner(small(horizon_risk_weight=3.0)).eval()
+    off = SIGPPlanner(small()).eval()
+    b = lambda t: t.unsqueeze(0)  # noqa: E731
+    with torch.no_grad():
+        tr = joint_terms(on, b(rh), b(rg), b(ph), b(pm))
+        pl = on.terms(*check_scene(rh, rg, ph, pm, on.config.torch_dtype)[:4], with_evasive=False)
+        tr_off = joint_terms(off, b(rh), b(rg), b(ph), b(pm))
+    torch.testing.assert_close(tr.robot.log_w, pl.robot.log_w, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(tr.log_lambda, pl.log_lambda, rtol=1e-12, atol=1e-12)
+    assert not torch.allclose(tr.robot.log_w, tr_off.robot.log_w)
