@@ -148,3 +148,18 @@ def test_training_terms_carry_the_term():
     torch.testing.assert_close(tr.robot.log_w, pl.robot.log_w, rtol=1e-12, atol=1e-12)
     torch.testing.assert_close(tr.log_lambda, pl.log_lambda, rtol=1e-12, atol=1e-12)
     assert not torch.allclose(tr.robot.log_w, tr_off.robot.log_w)
+
+
+def test_gradients_finite_with_a_hidden_person():
+    """The soft plan's gradient through the term is finite for every parameter and
+    the positions, with one pedestrian never observed (its row masked)."""
+    rh, rg, ph, pm = scene()
+    pm = pm.clone()
+    pm[2] = False
+    on = SIGPPlanner(small(horizon_risk_weight=3.0))
+    ph = ph.clone().requires_grad_(True)
+    out = on.soft_plan(rh, rg, ph, pm, temperature=0.5)
+    out.velocity.sum().backward()
+    assert torch.isfinite(ph.grad).all()
+    grads = [p.grad for p in on.parameters() if p.requires_grad]
+    assert grads and all(g is not None and torch.isfinite(g).all() for g in grads)
