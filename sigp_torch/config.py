@@ -215,7 +215,7 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
         horizon_risk_weight: ``gamma >= 0`` (opt-in; 0: off): every robot
             basis's log-weight gains ``gamma sum_i log sum_k w_ik Lambda_lik``,
             the log-probability, under each person's *prior* basis weights, of
-            no contact over the whole horizon (``core.prior_log_free``). The
+            no contact over the whole horizon (``select.marginal_per_robot``). The
             star argmax lets each person take the basis that suits the robot's
             best, which is optimistic where people do not react to the robot;
             this term charges a basis for the contact its prior predictions

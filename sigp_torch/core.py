@@ -29,7 +29,7 @@ from .posterior import gp_kernel_all
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
 from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
 from .plan_settings import PlannerParams, PlanSettings, settings_from_config  # noqa: F401 (re-exported)
-from .select import joint_score, logsumexp_star, select_sampled, star_pick, star_scores
+from .select import joint_score, logsumexp_star, marginal_per_robot, select_sampled, star_pick, star_scores
 
 
 class CoreTerms(NamedTuple):
@@ -270,17 +270,6 @@ def crowd_crowd_overlap(p: PlannerParams, s: PlanSettings, peds: Bases) -> torch
     return _per_step(gap * inv, inv * rho, s.pointwise_method, table).sum(-1)
 
 
-def prior_log_free(log_w_peds: torch.Tensor, log_lambda: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """``sum_i log sum_k w_ik Lambda_lik`` ``(B, L)``: for each robot basis, the log of
-    the product over the ``valid (B, n)`` pedestrians of their prior-weighted
-    non-collision coefficients (``log_w_peds (B, n, K)``, unweighted ``log Lambda
-    (B, L, n, K)``), i.e. what the whole horizon's overlap says about contact when
-    each person keeps to their own prior (``horizon_risk_weight``)."""
-    per_ped = torch.logsumexp(log_w_peds.unsqueeze(1) + log_lambda, -1)  # shape: (B, L, n)
-    per_ped = torch.where(valid.unsqueeze(1), per_ped, torch.zeros_like(per_ped))
-    return per_ped.sum(-1)
-
-
 def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor,
                 pm: torch.Tensor, noise: torch.Tensor, valid: torch.Tensor, goals: torch.Tensor,
                 log_prior: torch.Tensor, current: torch.Tensor, endpoint: torch.Tensor, with_evasive: bool,
@@ -291,8 +280,9 @@ def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.T
     and ``log_prior (B, n, I)``), ``beta log Lambda`` and the contact
     probabilities of the safety window; ``interaction=False`` gives zeros.
     With ``horizon_risk_weight = gamma > 0`` the robot's log-weights gain
-    ``gamma prior_log_free`` (so every selection, the soft plan and training see
-    the same reweighted robot prior)."""
+    ``gamma sum_i log sum_k w_ik Lambda_lik`` (unweighted ``Lambda``, the prior
+    weights: ``select.marginal_per_robot``), so every selection, the soft plan and
+    training see the same reweighted robot prior."""
     robot = robot_bases_all(p, s, rh, rg, with_evasive)
     peds = pedestrian_bases(p, s, ph, pm, noise, goals, log_prior, current, endpoint)
     num_regular = p.robot_speeds.shape[0] * p.robot_laterals.shape[0] * p.robot_flex.shape[0]
@@ -300,7 +290,8 @@ def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.T
         lam, contact = robot_crowd_overlap(p, s, robot, peds, valid, s.safety_steps)
         if s.horizon_risk_weight > 0.0:
             robot = Bases(robot.mean, robot.cov, robot.var,
-                          robot.log_w + s.horizon_risk_weight * prior_log_free(peds.log_w, lam, valid),
+                          robot.log_w + s.horizon_risk_weight
+                          * marginal_per_robot(peds.log_w.unsqueeze(1) + lam, valid),
                           robot.intent_loglik)
         lam = s.interaction_weight * lam
     else:
@@ -485,9 +476,7 @@ def soft_select(s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, temperature
     its log-normaliser ``(B,)`` and ``log p_T (B, L + E)``."""
     inv_t = 1.0 / temperature
     t = (terms.peds.log_w.unsqueeze(1) + terms.log_lambda) * inv_t  # shape: (B, L + E, n, K)
-    per_ped = torch.logsumexp(t, -1)
-    per_ped = torch.where(terms.valid.unsqueeze(1), per_ped, torch.zeros_like(per_ped))
-    logits = terms.robot.log_w * inv_t + per_ped.sum(-1)  # shape: (B, L + E)
+    logits = terms.robot.log_w * inv_t + marginal_per_robot(t, terms.valid)  # shape: (B, L + E)
     logits = torch.where(feasible_star(s, terms).allowed, logits, torch.full_like(logits, -1e30))
     log_norm = torch.logsumexp(logits, -1)
     log_p = logits - log_norm.unsqueeze(-1)

@@ -31,6 +31,15 @@ def _masked_terms(log_w_peds: torch.Tensor, log_lambda: torch.Tensor,
     return terms, mask
 
 
+def marginal_per_robot(terms: torch.Tensor, ped_mask: torch.Tensor) -> torch.Tensor:
+    """``sum_i logsumexp_k terms_lik`` ``(..., L)`` of per robot basis, pedestrian and
+    basis terms ``(..., L, n, K)`` (e.g. ``log w_ik + log Lambda_lik``: the pedestrians
+    summed out), pedestrians not in ``ped_mask (..., n)`` counting 0."""
+    per_ped = torch.logsumexp(terms, -1)  # shape: (..., L, n)
+    per_ped = torch.where(ped_mask.unsqueeze(-2), per_ped, torch.zeros_like(per_ped))
+    return per_ped.sum(-1)
+
+
 def star_scores(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_lambda: torch.Tensor,
                 ped_mask: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
     """Per robot basis, the best ``log alpha`` of the star mixture ``(..., L)``
@@ -81,9 +90,7 @@ def logsumexp_star(log_w_robot: torch.Tensor, log_w_peds: torch.Tensor, log_lamb
         log_post_robot ``(..., L)`` = ``log p(l | data)``, normalised.
     """
     terms, mask = _masked_terms(log_w_peds, log_lambda, ped_mask)
-    per_ped = torch.logsumexp(terms, -1)  # shape: (..., L, n)
-    per_ped = torch.where(mask.unsqueeze(-2), per_ped, torch.zeros_like(per_ped))
-    per_robot = log_w_robot + per_ped.sum(-1)  # shape: (..., L)
+    per_robot = log_w_robot + marginal_per_robot(terms, mask)  # shape: (..., L)
     log_z = torch.logsumexp(per_robot, -1)
     return log_z, per_robot - log_z.unsqueeze(-1)
 
