@@ -11,7 +11,7 @@ import shutil
 import statistics
 import tempfile
 import time
-from typing import Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import torch
 
@@ -32,6 +32,26 @@ def _times(fn, repeats: int, warmup: int = 2) -> List[float]:
         fn()
         out.append(time.perf_counter() - t0)
     return out
+
+
+def _alternating(calls: Dict[str, Callable[[], object]], reps: int, ts: Dict[str, List[float]],
+                 cpu: Dict[str, List[float]], samples: Optional[Dict[str, int]] = None) -> None:
+    """Time ``calls`` alternating call by call (two warm-up rounds, then ``reps``
+    rounds; ``samples[name]`` timed calls of ``name`` per round, default 1), so that a
+    change in the machine's load hits every one alike: wall-clock seconds appended to
+    ``ts[name]``, the thread's CPU time (not counting the time other processes hold
+    the core) to ``cpu[name]``."""
+    for _ in range(2):  # warm-up
+        for fn in calls.values():
+            fn()
+    for _ in range(reps):
+        for name, fn in calls.items():
+            for _ in range((samples or {}).get(name, 1)):
+                c0 = time.thread_time()
+                t0 = time.perf_counter()
+                fn()
+                ts[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.thread_time() - c0)
 
 
 def _summary(ts: List[float]) -> Dict[str, float]:
@@ -218,17 +238,7 @@ def sparsity_ratios(planner: SIGPPlanner, n: int = 14, n_large: int = 100, scene
                 pmn = pb.mean.unsqueeze(1)  # shape: (1, 1, n, K, T, 2)
                 calls = {"eager": lambda: planner.plan(*sc), "dense": lambda: ((rm - pmn) ** 2).sum(-1)}
                 calls.update({name: (lambda fn=fn: fn(*sc)) for name, fn in fmts.items()})
-                for _ in range(2):  # warm-up
-                    for fn in calls.values():
-                        fn()
-                for _ in range(reps):
-                    for name, fn in calls.items():
-                        for _ in range(4 if name == "dense" else 1):  # (the pass is short: more samples)
-                            c0 = time.thread_time()
-                            t0 = time.perf_counter()
-                            fn()
-                            ts[name].append(time.perf_counter() - t0)
-                            cpu[name].append(time.thread_time() - c0)
+                _alternating(calls, reps, ts, cpu, {"dense": 4})  # (the pass is short: more samples)
             med = {name: 1e3 * statistics.median(v) for name, v in ts.items()}
             med_cpu = {name: 1e3 * statistics.median(v) for name, v in cpu.items()}
             large: List[float] = []
@@ -345,16 +355,7 @@ def export_latency(planner: SIGPPlanner, n: int = 14, scenes: int = 5, repeats: 
             cpu: Dict[str, List[float]] = {name: [] for name in runners}
             with torch.no_grad():
                 for sc in scene_list:
-                    for _ in range(2):  # warm-up
-                        for fn in runners.values():
-                            fn(*sc)
-                    for _ in range(reps):
-                        for name, fn in runners.items():
-                            c0 = time.thread_time()
-                            t0 = time.perf_counter()
-                            fn(*sc)
-                            ts[name].append(time.perf_counter() - t0)
-                            cpu[name].append(time.thread_time() - c0)
+                    _alternating({name: (lambda fn=fn: fn(*sc)) for name, fn in runners.items()}, reps, ts, cpu)
             # wall-clock medians, and the thread's CPU time (not counting the time other
             # processes of a shared machine hold the core: steadier ratios under load)
             row = {f"{name}_ms": 1e3 * statistics.median(v) for name, v in ts.items()}
