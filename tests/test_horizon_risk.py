@@ -16,20 +16,12 @@ from sigp_torch import SIGPConfig, SIGPPlanner
 from sigp_torch import export as E
 from sigp_torch.validate import check_scene
 
-DT = 0.4
-
-
-def line(start, vel, m=8):
-    t = (torch.arange(m, dtype=torch.float64) - (m - 1)) * DT
-    return torch.tensor(start, dtype=torch.float64) + t[:, None] * torch.tensor(vel, dtype=torch.float64)
+from test_feasibility import line, small_config  # the same small planner and straight tracks
 
 
 def small(**kw):
-    base = dict(dtype="float64", pointwise_method="exact", robot_speeds=(0.5, 1.0), robot_laterals=(-1.0, 0.0, 1.0),
-                robot_flex_scales=(0.25,), ped_intents=((1.0, 0.0), (1.0, 0.5, -1.0)), ped_flex_scales=(0.3, 1.0),
-                safety_horizon=0.0, evasive_moves=(), escape_headings=0)
-    base.update(kw)
-    return SIGPConfig(**base)
+    """``test_feasibility``'s small float64 planner without the chance constraint and fallbacks."""
+    return small_config(safety_horizon=0.0, evasive_moves=(), escape_headings=0, **kw)
 
 
 def scene():
