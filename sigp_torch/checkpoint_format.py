@@ -94,8 +94,9 @@ def build_proposer(spec: Dict[str, Any], config: SIGPConfig) -> nn.Module:
 def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
     """The checkpoint ``dict`` of ``planner`` (tensors detached, on the CPU).
 
-    The config's flexibility scales (and speed offset, ``ped_speed_flex``) are set
-    to the learned ones, so that the config alone describes the model.
+    The config's flexibility scales, tracking noise (and speed offset,
+    ``ped_speed_flex``) are set to the learned ones, so that the config alone
+    describes the model.
     """
     cfg = planner.config
     d = cfg.to_dict()
@@ -105,6 +106,7 @@ def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -
         offset = planner.crowd.speed_offset()
         if offset.numel():  # the learned offset of the speed-dependent flexibility
             d["ped_speed_offset"] = float(offset[0])
+        d["ped_noise_scale"] = float(planner.crowd.kernel.noise_scale())  # the learned tracking noise
     state = {k: v.detach().cpu().clone() for k, v in planner.state_dict().items()}
     return {"format": FORMAT, "version": VERSION, "config": d, "proposer": proposer_spec(planner.proposer),
             "state_dict": state, "meta": dict(meta or {})}
@@ -174,11 +176,20 @@ def upgrade_checkpoint(data: Any) -> Any:
     """A checkpoint ``dict`` of an older format version in the current one (a new
     dict; the argument is not changed): version 1's crowd-model keys
     (``ped_kernel.*``, ``raw_ped_flex``, ``ped_flex_logits``, ``proposer.*``) become
-    ``crowd.*``. Anything that is not a version-1 checkpoint is returned as it is."""
-    if not isinstance(data, dict) or data.get("format") != FORMAT or data.get("version") != 1 \
-            or not isinstance(data.get("state_dict"), dict):
+    ``crowd.*``; a config written before ``ped_noise_scale`` existed gets the noise
+    of its kernel (``crowd.kernel.raw_noise_scale``), so that config and model agree.
+    Anything that is not a checkpoint ``dict`` is returned as it is."""
+    if not isinstance(data, dict) or data.get("format") != FORMAT or not isinstance(data.get("state_dict"), dict):
         return data
-    return {**data, "version": VERSION, "state_dict": upgrade_state_keys(data["state_dict"])}
+    if data.get("version") == 1:
+        data = {**data, "version": VERSION, "state_dict": upgrade_state_keys(data["state_dict"])}
+    config = data.get("config")
+    raw = data["state_dict"].get(CROWD_MODULE + ".kernel.raw_noise_scale")
+    if isinstance(config, dict) and "ped_noise_scale" not in config and isinstance(raw, torch.Tensor) \
+            and raw.is_floating_point() and raw.numel() == 1 and bool(torch.isfinite(raw).all()):
+        noise = float(torch.nn.functional.softplus(raw.detach().double()))
+        data = {**data, "config": {**config, "ped_noise_scale": noise}}
+    return data
 
 
 def _finite_tensor(key: str, v: Any, source: str) -> None:
@@ -279,7 +290,8 @@ def validate_checkpoint(data: Any, planner_cls: Type[nn.Module], source: str = "
 #: Crowd config fields that set a learned parameter's value (the crowd model's state-dict
 #: keys they initialise): ``load_crowd_model`` given one keeps the given value instead of the
 #: stored one (flexibility scales with a uniform prior over them), so config and model agree.
-VALUE_FIELDS = {"ped_flex_scales": ("raw_flex", "flex_logits"), "ped_speed_offset": ("raw_speed_offset",)}
+VALUE_FIELDS = {"ped_flex_scales": ("raw_flex", "flex_logits"), "ped_speed_offset": ("raw_speed_offset",),
+                "ped_noise_scale": ("kernel.raw_noise_scale",)}
 
 
 def planner_from_dict(data: Dict[str, Any], planner_cls: Type[nn.Module], **config_changes: Any) -> Any:

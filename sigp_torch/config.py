@@ -1,4 +1,5 @@
 """Typed configuration of the planner."""
+import math
 import numbers
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Dict, Tuple
@@ -28,6 +29,7 @@ class CrowdModelConfig:
         (0.5, 0.0, -3.0), (0.75, 0.0, -1.5), (1.3, 0.0, -3.0))
     ped_flex_scales: Tuple[float, ...] = (0.1, 0.3)
     ped_goal_noise: float = 0.5
+    ped_noise_scale: float = 0.02
     ped_track_noise: float = 0.0
     ped_speed_flex: bool = False
     ped_speed_ref: float = 1.3
@@ -146,6 +148,15 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             1: a 1-sigma tube of 0.08 m at 1.6 s where 0.25 with the velocity
             gave 0.11 m; 0.16, the same width, was no better).
         ped_goal_noise: std (m) of a pedestrian's goal pseudo-observation.
+        ped_noise_scale: std (m) of the tracking noise on a pedestrian's observed
+            positions, the initial ``noise_scale`` of the crowd model's kernel
+            (``TimeKernel``; a saved checkpoint's config holds the learned one).
+            0.02 (before: 0.05), chosen for navigation at the tuning seeds: the
+            constant-velocity estimate then follows a turn within about 0.5 s
+            instead of 0.75 s. The likelihood fitted on recorded crowds takes it
+            to about 0.01 m; the training recipe starts from 0.05
+            (``configs/train/base.yaml``), and ``sigp evaluate``'s untrained fan
+            keeps the 0.05 its tables were measured with.
         ped_track_noise: weight ``w >= 0`` of a pedestrian's own noise estimate:
             its observations' noise variance is the kernel's plus ``w`` times the
             residual variance of a quadratic fit to its observed history
@@ -253,6 +264,8 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
         for name in ("dt", "max_speed", "ped_goal_noise", "robot_goal_noise", "robot_via_noise", "interaction_weight"):
             if not getattr(self, name) > 0:
                 bad(name, "must be > 0")
+        if not (self.ped_noise_scale > 0 and math.isfinite(self.ped_noise_scale)):
+            bad("ped_noise_scale", "must be finite and > 0 (m)")
         for name in ("ped_speed_ref", "ped_speed_offset"):
             if not getattr(self, name) > 0:
                 bad(name, "must be > 0 (m/s)")

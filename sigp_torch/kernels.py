@@ -67,6 +67,10 @@ class TimeKernel(nn.Module):
     def acceleration(self) -> torch.Tensor:
         return nn.functional.softplus(self.raw_acceleration)
 
+    def noise_scale(self) -> torch.Tensor:
+        """Measurement noise std (m)."""
+        return nn.functional.softplus(self.raw_noise_scale)
+
     def noise_var(self) -> torch.Tensor:
         """Measurement noise variance (m^2)."""
         return nn.functional.softplus(self.raw_noise_scale) ** 2
