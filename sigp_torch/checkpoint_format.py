@@ -91,6 +91,11 @@ def build_proposer(spec: Dict[str, Any], config: SIGPConfig) -> nn.Module:
     raise ValueError(f"unknown proposer {name!r} in checkpoint (known: 'heuristic', 'learned')")
 
 
+#: The config fields ``planner_to_dict`` writes with the trained values of the parameters
+#: they initialise (so a saved config differs from the training config in exactly these).
+LEARNED_CONFIG_FIELDS = ("ped_flex_scales", "robot_flex_scales", "ped_speed_offset", "ped_noise_scale")
+
+
 def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
     """The checkpoint ``dict`` of ``planner`` (tensors detached, on the CPU).
 

@@ -4,6 +4,7 @@ with that noise on the observed positions (float64); checkpoints write the learn
 noise into their config, old ones get it from their kernel, ``load_crowd_model`` keeps
 a given one; the prediction benchmark's untrained fan and the training recipe keep
 the 0.05 m they were measured with; bad values name the field."""
+import json
 import math
 from pathlib import Path
 
@@ -122,3 +123,21 @@ def test_untrained_fan_and_training_recipe_keep_the_measured_noise():
     for name in ("base.yaml", "tiny.yaml"):
         cfg = yaml.safe_load((ROOT / "configs" / "train" / name).read_text())
         assert cfg["model"]["planner"]["init_args"]["config"]["ped_noise_scale"] == 0.05
+
+
+def test_a_saved_config_differs_from_the_planners_only_in_the_learned_fields(tmp_path):
+    """``LEARNED_CONFIG_FIELDS`` (which ``training.prior_temperature`` ignores when it
+    matches a checkpoint to its training configs) lists every field the save rewrites."""
+    import dataclasses
+
+    from sigp_torch.checkpoint_format import LEARNED_CONFIG_FIELDS
+    cfg = SIGPConfig(dtype="float64", ped_speed_flex=True)
+    p = SIGPPlanner(cfg)
+    with torch.no_grad():
+        for prm in p.parameters():
+            prm.add_(0.1)  # every parameter off its initial value
+    saved = read_checkpoint(save_planner(p, tmp_path / "x.pt"))["config"]
+    mine = dataclasses.asdict(cfg)
+    as_lists = json.loads(json.dumps(mine))  # tuples (nested) as the saved lists
+    changed = {k for k in mine if k in saved and saved[k] != as_lists[k]}
+    assert changed == set(LEARNED_CONFIG_FIELDS)

@@ -25,6 +25,7 @@ import lightning.pytorch as pl
 import torch
 
 from sigp_torch.checkpoint import read_checkpoint, planner_from_dict, save_planner
+from sigp_torch.checkpoint_format import LEARNED_CONFIG_FIELDS
 
 
 def _fold(config_args: Sequence[str]) -> Any:
@@ -77,7 +78,7 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     planner = planner_from_dict(data)
     cli = _fold(rest)
     module = cli.model
-    learned = {"ped_flex_scales", "robot_flex_scales"}  # the exported config carries their trained values
+    learned = set(LEARNED_CONFIG_FIELDS)  # the exported config carries their trained values
     mine, theirs = dataclasses.asdict(module.planner.config), dataclasses.asdict(planner.config)
     if any(mine[k] != theirs[k] for k in mine if k not in learned):
         ap.error(f"the configs after -- do not give {args.checkpoint}'s planner config (pass the fold's own files)")
