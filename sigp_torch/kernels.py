@@ -73,7 +73,7 @@ class TimeKernel(nn.Module):
 
     def noise_var(self) -> torch.Tensor:
         """Measurement noise variance (m^2)."""
-        return nn.functional.softplus(self.raw_noise_scale) ** 2
+        return self.noise_scale() ** 2
 
     def hyper(self) -> torch.Tensor:
         """``(4,)``: position variance, velocity variance, acceleration, noise variance."""
