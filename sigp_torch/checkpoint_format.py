@@ -93,7 +93,8 @@ def build_proposer(spec: Dict[str, Any], config: SIGPConfig) -> nn.Module:
 
 #: The config fields ``planner_to_dict`` writes with the trained values of the parameters
 #: they initialise (so a saved config differs from the training config in exactly these).
-LEARNED_CONFIG_FIELDS = ("ped_flex_scales", "robot_flex_scales", "ped_speed_offset", "ped_noise_scale")
+LEARNED_CONFIG_FIELDS = ("ped_flex_scales", "robot_flex_scales", "ped_speed_offset", "ped_noise_scale",
+                         "ped_acceleration")
 
 
 def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
@@ -112,6 +113,7 @@ def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -
         if offset.numel():  # the learned offset of the speed-dependent flexibility
             d["ped_speed_offset"] = float(offset[0])
         d["ped_noise_scale"] = float(planner.crowd.kernel.noise_scale())  # the learned tracking noise
+        d["ped_acceleration"] = float(planner.crowd.kernel.acceleration())  # and random acceleration
     state = {k: v.detach().cpu().clone() for k, v in planner.state_dict().items()}
     return {"format": FORMAT, "version": VERSION, "config": d, "proposer": proposer_spec(planner.proposer),
             "state_dict": state, "meta": dict(meta or {})}
@@ -177,23 +179,29 @@ def read_checkpoint(path: Optional[PathLike], planner_cls: Type[nn.Module]) -> D
     return data
 
 
+#: Crowd config fields that are the crowd kernel's initial values (raw parameter leaf).
+KERNEL_CONFIG_FIELDS = {"ped_noise_scale": "raw_noise_scale", "ped_acceleration": "raw_acceleration"}
+
+
 def upgrade_checkpoint(data: Any) -> Any:
     """A checkpoint ``dict`` of an older format version in the current one (a new
     dict; the argument is not changed): version 1's crowd-model keys
     (``ped_kernel.*``, ``raw_ped_flex``, ``ped_flex_logits``, ``proposer.*``) become
-    ``crowd.*``; a config written before ``ped_noise_scale`` existed gets the noise
-    of its kernel (``crowd.kernel.raw_noise_scale``), so that config and model agree.
+    ``crowd.*``; a config written before ``ped_noise_scale`` / ``ped_acceleration``
+    existed gets the value of its kernel (``crowd.kernel.raw_noise_scale`` /
+    ``raw_acceleration``), so that config and model agree.
     Anything that is not a checkpoint ``dict`` is returned as it is."""
     if not isinstance(data, dict) or data.get("format") != FORMAT or not isinstance(data.get("state_dict"), dict):
         return data
     if data.get("version") == 1:
         data = {**data, "version": VERSION, "state_dict": upgrade_state_keys(data["state_dict"])}
-    config = data.get("config")
-    raw = data["state_dict"].get(CROWD_MODULE + ".kernel.raw_noise_scale")
-    if isinstance(config, dict) and "ped_noise_scale" not in config and isinstance(raw, torch.Tensor) \
-            and raw.is_floating_point() and raw.numel() == 1 and bool(torch.isfinite(raw).all()):
-        noise = float(torch.nn.functional.softplus(raw.detach().double()))
-        data = {**data, "config": {**config, "ped_noise_scale": noise}}
+    for field, leaf in KERNEL_CONFIG_FIELDS.items():
+        config = data.get("config")
+        raw = data["state_dict"].get(CROWD_MODULE + ".kernel." + leaf)
+        if isinstance(config, dict) and field not in config and isinstance(raw, torch.Tensor) \
+                and raw.is_floating_point() and raw.numel() == 1 and bool(torch.isfinite(raw).all()):
+            value = float(torch.nn.functional.softplus(raw.detach().double()))
+            data = {**data, "config": {**config, field: value}}
     return data
 
 
@@ -296,7 +304,7 @@ def validate_checkpoint(data: Any, planner_cls: Type[nn.Module], source: str = "
 #: keys they initialise): ``load_crowd_model`` given one keeps the given value instead of the
 #: stored one (flexibility scales with a uniform prior over them), so config and model agree.
 VALUE_FIELDS = {"ped_flex_scales": ("raw_flex", "flex_logits"), "ped_speed_offset": ("raw_speed_offset",),
-                "ped_noise_scale": ("kernel.raw_noise_scale",)}
+                "ped_noise_scale": ("kernel.raw_noise_scale",), "ped_acceleration": ("kernel.raw_acceleration",)}
 
 
 def planner_from_dict(data: Dict[str, Any], planner_cls: Type[nn.Module], **config_changes: Any) -> Any:

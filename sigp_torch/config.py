@@ -30,6 +30,7 @@ class CrowdModelConfig:
     ped_flex_scales: Tuple[float, ...] = (0.1, 0.3)
     ped_goal_noise: float = 0.5
     ped_noise_scale: float = 0.02
+    ped_acceleration: float = 0.1
     ped_track_noise: float = 0.0
     ped_speed_flex: bool = False
     ped_speed_ref: float = 1.3
@@ -157,6 +158,11 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             to about 0.01 m; the training recipe starts from 0.05
             (``configs/train/base.yaml``), and ``sigp evaluate``'s untrained fan
             keeps the 0.05 its tables were measured with.
+        ped_acceleration: spectral density (m^2/s^3) of a pedestrian's white
+            random acceleration, the initial ``acceleration`` of the crowd
+            model's kernel (a saved checkpoint's config holds the learned one):
+            how fast a walker's predicted position spreads beyond constant
+            velocity (variance ``q t^3 / 3`` at ``t`` s ahead).
         ped_track_noise: weight ``w >= 0`` of a pedestrian's own noise estimate:
             its observations' noise variance is the kernel's plus ``w`` times the
             residual variance of a quadratic fit to its observed history
@@ -266,6 +272,8 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
                 bad(name, "must be > 0")
         if not (self.ped_noise_scale > 0 and math.isfinite(self.ped_noise_scale)):
             bad("ped_noise_scale", "must be finite and > 0 (m)")
+        if not (self.ped_acceleration > 0 and math.isfinite(self.ped_acceleration)):
+            bad("ped_acceleration", "must be finite and > 0 (m^2/s^3)")
         for name in ("ped_speed_ref", "ped_speed_offset"):
             if not getattr(self, name) > 0:
                 bad(name, "must be > 0 (m/s)")

@@ -41,7 +41,8 @@ class CrowdModel(nn.Module):
         config: the crowd part of the planner's config (flexibility scales
             and heuristic intents are read from it).
         dtype: the parameters' dtype.
-        kernel: a ``TimeKernel`` (default: a fresh one, noise ``config.ped_noise_scale``).
+        kernel: a ``TimeKernel`` (default: a fresh one, noise ``config.ped_noise_scale``,
+            acceleration ``config.ped_acceleration``).
         proposer: an intention proposer (default: ``HeuristicProposer`` of
             ``config.ped_intent_table``).
     """
@@ -49,7 +50,8 @@ class CrowdModel(nn.Module):
     def __init__(self, config: CrowdModelConfig, dtype: torch.dtype = torch.float32,
                  kernel: Optional[TimeKernel] = None, proposer: Optional[nn.Module] = None) -> None:
         super().__init__()
-        self.kernel = kernel if kernel is not None else TimeKernel(noise_scale=config.ped_noise_scale)
+        self.kernel = kernel if kernel is not None else TimeKernel(acceleration=config.ped_acceleration,
+                                                                    noise_scale=config.ped_noise_scale)
         self.kernel.to(dtype)
         self.raw_flex = nn.Parameter(inv_softplus(torch.tensor(config.ped_flex_scales, dtype=dtype)))  # shape: (S,)
         self.flex_logits = nn.Parameter(torch.zeros(len(config.ped_flex_scales), dtype=dtype))  # shape: (S,)

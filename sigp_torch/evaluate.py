@@ -57,6 +57,8 @@ UNTRAINED = "sIGP untrained (fan of 20)"
 #: The untrained fan's tracking noise (m): the kernel default its tables were measured
 #: with (``SIGPConfig.ped_noise_scale`` is now 0.02, chosen for navigation).
 UNTRAINED_NOISE_SCALE = 0.05
+#: and its random acceleration (m^2/s^3), the kernel default its tables were measured with.
+UNTRAINED_ACCELERATION = 0.1
 CV = "constant velocity"
 METRICS = ("ade", "fde", "min_ade", "min_fde", "nll")
 
@@ -91,10 +93,11 @@ def displacement_metrics(means: torch.Tensor, log_post: torch.Tensor, truth: tor
 def untrained_planner(config: SIGPConfig) -> SIGPPlanner:
     """The untrained heuristic sIGP on ``config``'s geometry: default kernels and
     flexibility scales, a fan of 20 goals (``learn.fan_intents``), the pedestrians'
-    tracking noise ``UNTRAINED_NOISE_SCALE``."""
+    tracking noise ``UNTRAINED_NOISE_SCALE`` and acceleration ``UNTRAINED_ACCELERATION``."""
     d = SIGPConfig()  # the ego keeps a robot flexibility of 0.25 (the navigation default it had before 0.1)
     cfg = dataclasses.replace(config, ped_intents=fan_intents(), ped_flex_scales=d.ped_flex_scales,
-                              robot_flex_scales=(0.25,), ped_noise_scale=UNTRAINED_NOISE_SCALE)
+                              robot_flex_scales=(0.25,), ped_noise_scale=UNTRAINED_NOISE_SCALE,
+                              ped_acceleration=UNTRAINED_ACCELERATION)
     return SIGPPlanner(cfg).eval()
 
 

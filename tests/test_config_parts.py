@@ -16,7 +16,7 @@ def test_every_field_is_in_exactly_one_part_and_flat_access_is_unchanged():
     parts = [f.name for cls in CONFIG_PARTS.values() for f in dataclasses.fields(cls)]
     assert sorted(names) == sorted(parts) and len(set(parts)) == len(parts)
     assert CROWD_FIELDS == ("dt", "horizon", "history", "ped_intents", "ped_flex_scales", "ped_goal_noise",
-                            "ped_noise_scale", "ped_track_noise", "ped_speed_flex", "ped_speed_ref", "ped_speed_offset")
+                            "ped_noise_scale", "ped_acceleration", "ped_track_noise", "ped_speed_flex", "ped_speed_ref", "ped_speed_offset")
     cfg = SIGPConfig(max_speed=0.8, ped_goal_noise=0.2, selection="full")
     assert isinstance(cfg.part("crowd"), CrowdModelConfig) and cfg.crowd.ped_goal_noise == 0.2
     assert isinstance(cfg.part("robot"), RobotSideConfig) and cfg.part("robot").max_speed == 0.8

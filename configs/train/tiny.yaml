@@ -39,6 +39,7 @@ model:
         robot_retime: 0
         ped_flex_scales: [0.5, 2.0]
         ped_noise_scale: 0.05  # the kernel's starting tracking noise (as base.yaml)
+        ped_acceleration: 0.1  # the kernel's starting random acceleration (the recipe as measured)
       proposer:
         class_path: sigp_torch.learn.LearnedProposer
         init_args:
