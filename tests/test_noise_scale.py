@@ -1,8 +1,9 @@
 """The pedestrians' tracking noise (``SIGPConfig.ped_noise_scale``): the heuristic crowd
 model's kernel takes it; the constant-velocity estimate equals a numpy GP posterior
-with that noise on the observed positions (float64); checkpoints write the learned
-noise into their config, old ones get it from their kernel, ``load_crowd_model`` keeps
-a given one; the prediction benchmark's untrained fan and the training recipe keep
+with that noise on the observed positions (float64); old checkpoints get the noise
+from their kernel (the round trip through a checkpoint, ``load_crowd_model``'s given
+value and the shipped checkpoints: ``test_ped_acceleration.py``, for both kernel
+fields); the prediction benchmark's untrained fan and the training recipe keep
 the 0.05 m they were measured with; bad values name the field."""
 import json
 import math
@@ -15,7 +16,7 @@ import yaml
 
 from sigp_torch import SIGPConfig, SIGPPlanner
 from sigp_torch.bases import constant_velocity_estimate_hyper, cv_times
-from sigp_torch.checkpoint import load_crowd_model, load_planner, read_checkpoint, save_planner
+from sigp_torch.checkpoint import load_planner, read_checkpoint, save_planner
 from sigp_torch.evaluate import UNTRAINED_NOISE_SCALE, untrained_planner
 from sigp_torch.kernels import time_kernel
 from sigp_torch.numerics import inv_softplus
@@ -78,24 +79,6 @@ def test_bad_noise_names_the_field(bad):
         SIGPConfig(ped_noise_scale=bad)
 
 
-def test_checkpoint_writes_the_learned_noise_and_loads_it(tmp_path):
-    p = SIGPPlanner(SIGPConfig(dtype="float64"))
-    with torch.no_grad():
-        p.crowd.kernel.raw_noise_scale.copy_(inv_softplus(torch.tensor(0.037, dtype=torch.float64)))
-    path = save_planner(p, tmp_path / "nz.pt")
-    data = read_checkpoint(path)
-    assert data["config"]["ped_noise_scale"] == pytest.approx(0.037, rel=1e-9)
-    q = load_planner(path)
-    assert q.config.ped_noise_scale == pytest.approx(0.037, rel=1e-9)
-    assert float(q.crowd.kernel.noise_scale()) == pytest.approx(0.037, rel=1e-9)
-    # the crowd model on another robot side keeps it; a given noise replaces it
-    c = load_crowd_model(path, config=SIGPConfig(dtype="float64", max_speed=0.8))
-    assert float(c.crowd.kernel.noise_scale()) == pytest.approx(0.037, rel=1e-9)
-    g = load_crowd_model(path, config=SIGPConfig(dtype="float64"), ped_noise_scale=0.05)
-    assert g.config.ped_noise_scale == 0.05
-    assert float(g.crowd.kernel.noise_scale()) == pytest.approx(0.05, rel=1e-6)
-
-
 def test_a_checkpoint_without_the_field_gets_its_kernels_noise(tmp_path):
     p = SIGPPlanner(SIGPConfig(dtype="float64"))
     with torch.no_grad():
@@ -107,13 +90,6 @@ def test_a_checkpoint_without_the_field_gets_its_kernels_noise(tmp_path):
     q = load_planner(tmp_path / "old2.pt")
     assert q.config.ped_noise_scale == pytest.approx(0.011, rel=1e-9)
     assert float(q.crowd.kernel.noise_scale()) == pytest.approx(0.011, rel=1e-9)
-
-
-def test_shipped_checkpoints_config_agrees_with_their_kernel():
-    for name in ("default.pt", "zara1.pt"):
-        data = read_checkpoint(ROOT / "checkpoints" / name)
-        raw = data["state_dict"]["crowd.kernel.raw_noise_scale"].double()
-        assert data["config"]["ped_noise_scale"] == pytest.approx(float(torch.nn.functional.softplus(raw)), rel=1e-12)
 
 
 def test_untrained_fan_and_training_recipe_keep_the_measured_noise():

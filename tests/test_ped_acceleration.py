@@ -97,20 +97,28 @@ def test_bad_acceleration_names_the_field(bad):
         SIGPConfig(ped_acceleration=bad)
 
 
-def test_checkpoint_writes_the_learned_acceleration_and_loads_it(tmp_path):
+KERNEL_FIELDS = [("ped_noise_scale", "raw_noise_scale", "noise_scale", 0.037, 0.05),
+                 ("ped_acceleration", "raw_acceleration", "acceleration", 0.137, 0.25)]
+
+
+@pytest.mark.parametrize("field,raw,value,learned,given", KERNEL_FIELDS)
+def test_checkpoint_writes_the_learned_kernel_value_and_loads_it(tmp_path, field, raw, value, learned, given):
+    """Both crowd-kernel fields (tracking noise, random acceleration): the saved config
+    holds the learned value, loading restores it, ``load_crowd_model`` on another robot
+    side keeps it and a given value replaces it."""
     p = SIGPPlanner(SIGPConfig(dtype="float64"))
     with torch.no_grad():
-        p.crowd.kernel.raw_acceleration.copy_(inv_softplus(torch.tensor(0.137, dtype=torch.float64)))
-    path = save_planner(p, tmp_path / "acc.pt")
-    assert read_checkpoint(path)["config"]["ped_acceleration"] == pytest.approx(0.137, rel=1e-9)
+        getattr(p.crowd.kernel, raw).copy_(inv_softplus(torch.tensor(learned, dtype=torch.float64)))
+    path = save_planner(p, tmp_path / "k.pt")
+    assert read_checkpoint(path)["config"][field] == pytest.approx(learned, rel=1e-9)
     q = load_planner(path)
-    assert q.config.ped_acceleration == pytest.approx(0.137, rel=1e-9)
-    assert float(q.crowd.kernel.acceleration()) == pytest.approx(0.137, rel=1e-9)
+    assert getattr(q.config, field) == pytest.approx(learned, rel=1e-9)
+    assert float(getattr(q.crowd.kernel, value)()) == pytest.approx(learned, rel=1e-9)
     c = load_crowd_model(path, config=SIGPConfig(dtype="float64", max_speed=0.8))
-    assert float(c.crowd.kernel.acceleration()) == pytest.approx(0.137, rel=1e-9)
-    g = load_crowd_model(path, config=SIGPConfig(dtype="float64"), ped_acceleration=0.25)
-    assert g.config.ped_acceleration == 0.25
-    assert float(g.crowd.kernel.acceleration()) == pytest.approx(0.25, rel=1e-6)
+    assert float(getattr(c.crowd.kernel, value)()) == pytest.approx(learned, rel=1e-9)
+    g = load_crowd_model(path, config=SIGPConfig(dtype="float64"), **{field: given})
+    assert getattr(g.config, field) == given
+    assert float(getattr(g.crowd.kernel, value)()) == pytest.approx(given, rel=1e-6)
 
 
 def test_a_checkpoint_without_the_field_gets_its_kernels_acceleration(tmp_path):
@@ -127,12 +135,12 @@ def test_a_checkpoint_without_the_field_gets_its_kernels_acceleration(tmp_path):
     assert q.config.ped_noise_scale == pytest.approx(float(p.crowd.kernel.noise_scale()), rel=1e-9)
 
 
-def test_shipped_checkpoints_config_agrees_with_their_kernel():
+@pytest.mark.parametrize("field,raw", [(f[0], f[1]) for f in KERNEL_FIELDS])
+def test_shipped_checkpoints_config_agrees_with_their_kernel(field, raw):
     for name in ("default.pt", "zara1.pt"):
         data = read_checkpoint(ROOT / "checkpoints" / name)
-        raw = data["state_dict"]["crowd.kernel.raw_acceleration"].double()
-        assert data["config"]["ped_acceleration"] == pytest.approx(float(torch.nn.functional.softplus(raw)),
-                                                                   rel=1e-12)
+        value = float(torch.nn.functional.softplus(data["state_dict"]["crowd.kernel." + raw].double()))
+        assert data["config"][field] == pytest.approx(value, rel=1e-12)
 
 
 def test_untrained_fan_and_training_recipe_keep_the_measured_acceleration():
