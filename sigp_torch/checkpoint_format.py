@@ -305,6 +305,16 @@ def validate_checkpoint(data: Any, planner_cls: Type[nn.Module], source: str = "
 #: stored one (flexibility scales with a uniform prior over them), so config and model agree.
 VALUE_FIELDS = {"ped_flex_scales": ("raw_flex", "flex_logits"), "ped_speed_offset": ("raw_speed_offset",),
                 "ped_noise_scale": ("kernel.raw_noise_scale",), "ped_acceleration": ("kernel.raw_acceleration",)}
+#: The robot-side config fields that set a planner parameter's value (its state-dict keys).
+ROBOT_VALUE_FIELDS = {"robot_flex_scales": ("raw_robot_flex", "robot_flex_logits")}
+
+
+def value_keys(changes: Any) -> set:
+    """The planner state-dict keys whose values the config fields ``changes`` set
+    (``VALUE_FIELDS`` under ``crowd.``, ``ROBOT_VALUE_FIELDS``): a planner rebuilt
+    with those fields changed takes these parameters from the new config."""
+    keys = {CROWD_MODULE + "." + k for f in changes for k in VALUE_FIELDS.get(f, ())}
+    return keys | {k for f in changes for k in ROBOT_VALUE_FIELDS.get(f, ())}
 
 
 def planner_from_dict(data: Dict[str, Any], planner_cls: Type[nn.Module], **config_changes: Any) -> Any:

@@ -447,12 +447,17 @@ class SIGPPlanner(nn.Module):
     def replace(self, **changes) -> "SIGPPlanner":
         """A planner with ``dataclasses.replace(config, **changes)`` and these learned
         parameters, the proposer included (unless ``ped_intents`` changes, which
-        asks for the heuristic proposer with those intents)."""
+        asks for the heuristic proposer with those intents). A changed field that
+        sets a parameter's value (``ped_flex_scales``, ``ped_speed_offset``,
+        ``ped_noise_scale``, ``ped_acceleration``, ``robot_flex_scales``) gives
+        that parameter the new config's value, so config and model agree."""
         proposer = None if "ped_intents" in changes else copy.deepcopy(self.proposer)
         new = SIGPPlanner(dataclasses.replace(self.config, **changes), proposer=proposer)
         own = self.state_dict()
         theirs = new.state_dict()  # what the new config does not change the shape of is carried over
-        new.load_state_dict({**theirs, **{k: v for k, v in own.items() if k in theirs and theirs[k].shape == v.shape}})
+        fresh = checkpoint_format.value_keys(changes)  # ...except what the change sets
+        new.load_state_dict({**theirs, **{k: v for k, v in own.items()
+                                          if k in theirs and theirs[k].shape == v.shape and k not in fresh}})
         if getattr(self, "profile", None) is not None:
             new.profile = self.profile
         return new

@@ -187,3 +187,34 @@ def test_crossing_scene_planner_paper_joint_goes_through():
     # of the person's constant-velocity path. (The paper's formula's behaviour.)
     _, min_dist, contact = crossing("paper-joint")
     assert min_dist < contact
+
+
+@pytest.mark.parametrize("field, value, read", [
+    ("ped_noise_scale", 0.05, lambda p: [float(p.crowd.kernel.noise_scale())]),
+    ("ped_acceleration", 0.3, lambda p: [float(p.crowd.kernel.acceleration())]),
+    ("ped_flex_scales", (0.2, 0.5), lambda p: p.ped_flex().tolist()),
+    ("robot_flex_scales", (0.2,), lambda p: p.robot_flex().tolist()),
+])
+def test_replace_gives_a_changed_value_field_its_new_value(field, value, read):
+    """``replace`` carries the learned parameters over, except those the changed field
+    sets: config and model agree (before, the old kernel noise / scales were kept
+    under a config that named the new ones)."""
+    p = SIGPPlanner(SIGPConfig(dtype="float64"))
+    with torch.no_grad():
+        for prm in p.parameters():
+            prm.add_(0.05)  # every parameter off its initial value, as after training
+    q = p.replace(**{field: value})
+    want = list(value) if isinstance(value, tuple) else [value]
+    assert getattr(q.config, field) == value
+    assert read(q) == pytest.approx(want, rel=1e-6)
+    # the other learned parameters are carried over unchanged
+    from sigp_torch.checkpoint_format import value_keys
+    fresh = value_keys([field])
+    assert fresh
+    for k, v in p.state_dict().items():
+        if k not in fresh:
+            assert torch.equal(v, q.state_dict()[k]), k
+    # a change that sets no parameter keeps every learned one
+    r = p.replace(selection="full")
+    for k, v in p.state_dict().items():
+        assert torch.equal(v, r.state_dict()[k]), k
