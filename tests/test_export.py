@@ -434,3 +434,31 @@ def test_cpp_loader_matches_python(cpp_tools, tmp_path, artifacts, planner, scri
     proc = subprocess.run([str(build / "plan_scene"), str(artifacts / "planner.pt"), str(bad)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "peds_history: pedestrian 0, step 3 is not finite" in proc.stderr
+
+
+def test_cli_export_takes_config_overrides(tmp_path, capsys):
+    """``sigp export --sigp KEY=VALUE``: the exported module plans with the changed
+    config (a crowd-kernel value included: the module's kernel holds the new noise),
+    and bad keys or values are one-line errors naming them."""
+    out = tmp_path / "planner.pt"
+    assert sigp_main(["export", "--checkpoint", "none", "--out", str(out),
+                      "--sigp", "ped_noise_scale=0.05", "--sigp", "max_collision_prob=0.2"]) == 0
+    module = torch.jit.load(str(out))
+    want = SIGPPlanner(SIGPConfig(ped_noise_scale=0.05, max_collision_prob=0.2)).eval()
+    assert float(module.max_collision_prob) == pytest.approx(0.2)
+    from sigp_torch.scenes import demo_scene
+    rh, goal, peds, mask = demo_scene()
+    got = module(rh, goal, peds, mask)
+    ref = want.plan(rh, goal, peds, mask)
+    assert torch.allclose(got[0], ref.velocity, rtol=1e-5, atol=1e-6)
+    plain = SIGPPlanner(SIGPConfig()).eval().plan(rh, goal, peds, mask)  # the change reaches the plan's score
+    assert not torch.allclose(ref.score, plain.score)
+    assert torch.allclose(got[4], ref.score, rtol=1e-5, atol=1e-6)
+    capsys.readouterr()
+    assert sigp_main(["export", "--checkpoint", "none", "--out", str(out), "--sigp", "bogus=1"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown SIGPConfig field(s) ['bogus']" in err and len(err.strip().splitlines()) == 1
+    assert sigp_main(["export", "--checkpoint", "none", "--out", str(out), "--sigp", "ped_noise_scale=-1"]) == 2
+    assert "SIGPConfig.ped_noise_scale" in capsys.readouterr().err
+    assert sigp_main(["export", "--checkpoint", "none", "--out", str(out), "--sigp", "ped_noise_scale"]) == 2
+    assert "--sigp expects KEY=VALUE" in capsys.readouterr().err
