@@ -468,8 +468,9 @@ def cmd_export(args) -> int:
         print(f"parity ({args.format}) on {res['scenes']} scenes (n in 0..{args.max_peds}, random masks): "
               f"{'PASS' if res['ok'] else 'FAIL'}: {res['mismatching']} mismatching; max rel. error "
               f"velocity {e['velocity']:.2e}, robot_mean {e['robot_mean']:.2e}, score {e['score']:.2e} "
-              f"(tolerance {res['rtol']:g}); eager {res['eager_ms_per_plan']:.2f} ms/plan, "
-              f"exported {res['module_ms_per_plan']:.2f} ms/plan")
+              f"(tolerance {res['rtol']:g}); median after the first plan: eager {res['eager_ms_per_plan']:.2f} ms, "
+              f"exported {res['module_ms_per_plan']:.2f} ms (first: {res['eager_first_ms']:.0f} and "
+              f"{res['module_first_ms']:.0f} ms)")
         for line in res["mismatches"]:
             print("  " + line)
     return 0 if res["ok"] else 1

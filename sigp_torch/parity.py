@@ -7,6 +7,7 @@ eager plan on many of them: robot and pedestrian bases, feasibility, and
 velocity / robot mean / score / risk within a relative tolerance.
 """
 import math
+import statistics
 import time
 from typing import Dict, List, Optional, Tuple
 
@@ -84,8 +85,8 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
     worst = {"velocity": 0.0, "robot_mean": 0.0, "score": 0.0, "risk": 0.0}
     bad: List[str] = []
     n_bad = 0
-    eager_s = 0.0
-    mod_s = 0.0
+    eager_s: List[float] = []
+    mod_s: List[float] = []
     for s in range(scenes):
         n = int(torch.randint(min_n, max_n + 1, (1,), generator=gen))
         kw = {}
@@ -100,8 +101,8 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
         t1 = time.perf_counter()
         vel, mean, l_idx, k_idx, score, feasible, risk = module(rh, rg, ph, pm)
         t2 = time.perf_counter()
-        eager_s += t1 - t0
-        mod_s += t2 - t1
+        eager_s.append(t1 - t0)
+        mod_s.append(t2 - t1)
         why = []
         if int(l_idx) != int(ref.robot_basis):
             why.append(f"robot basis {int(l_idx)} != {int(ref.robot_basis)}")
@@ -131,5 +132,13 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
         if progress is not None and (s + 1) % 100 == 0:
             progress(f"parity: {s + 1}/{scenes} scenes, {n_bad} mismatching")
     return {"scenes": scenes, "mismatching": n_bad, "mismatches": bad, "max_rel_err": worst, "rtol": rtol,
-            "ok": n_bad == 0, "eager_ms_per_plan": 1e3 * eager_s / max(1, scenes),
-            "module_ms_per_plan": 1e3 * mod_s / max(1, scenes)}
+            "ok": n_bad == 0, "eager_ms_per_plan": _steady_ms(eager_s), "module_ms_per_plan": _steady_ms(mod_s),
+            "eager_first_ms": 1e3 * eager_s[0] if eager_s else 0.0,
+            "module_first_ms": 1e3 * mod_s[0] if mod_s else 0.0}
+
+
+def _steady_ms(seconds: List[float]) -> float:
+    """Median ms per plan after the first call (whose one-off costs, a TorchScript
+    module's compilation or the overlap table, are reported apart); one call: its time."""
+    rest = seconds[1:] or seconds
+    return 1e3 * statistics.median(rest) if rest else 0.0

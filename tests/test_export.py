@@ -462,3 +462,16 @@ def test_cli_export_takes_config_overrides(tmp_path, capsys):
     assert "SIGPConfig.ped_noise_scale" in capsys.readouterr().err
     assert sigp_main(["export", "--checkpoint", "none", "--out", str(out), "--sigp", "ped_noise_scale"]) == 2
     assert "--sigp expects KEY=VALUE" in capsys.readouterr().err
+
+
+def test_parity_reports_the_first_plan_apart():
+    """``parity``'s ms per plan is the median after the first call (a TorchScript module
+    compiles on it: 1-2 s, which averaged over a short run read as 40-150 ms per plan)."""
+    from sigp_torch.parity import _steady_ms
+    assert _steady_ms([1.5, 0.004, 0.002, 0.003]) == pytest.approx(3.0)
+    assert _steady_ms([0.5]) == pytest.approx(500.0)
+    assert _steady_ms([]) == 0.0
+    planner = SIGPPlanner(SIGPConfig()).eval()
+    res = E.parity(planner, E.export_torchscript(planner), 3, seed=0, max_n=4)
+    assert res["ok"] and res["module_first_ms"] > 0 and res["eager_first_ms"] > 0
+    assert res["module_ms_per_plan"] > 0 and res["eager_ms_per_plan"] > 0
