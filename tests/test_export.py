@@ -466,7 +466,7 @@ def test_cli_export_takes_config_overrides(tmp_path, capsys):
 
 def test_parity_reports_the_first_plan_apart():
     """``parity``'s ms per plan is the median after the first call (a TorchScript module
-    compiles on it: 1-2 s, which averaged over a short run read as 40-150 ms per plan)."""
+    compiles on it: 1-2 s, which averaged over 20-100 scenes read as 40-190 ms per plan)."""
     from sigp_torch.parity import _steady_ms
     assert _steady_ms([1.5, 0.004, 0.002, 0.003]) == pytest.approx(3.0)
     assert _steady_ms([0.5]) == pytest.approx(500.0)
