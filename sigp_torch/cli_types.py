@@ -3,7 +3,7 @@ usage error, exit code 2) and the ``KEY=VALUE`` option parser."""
 import argparse
 from typing import Any, Dict, Optional, Sequence
 
-__all__ = ["parse_kv", "positive_int", "tuplify"]
+__all__ = ["config_overrides", "parse_kv", "positive_int", "tuplify", "SIGP_HELP"]
 
 
 def positive_int(text: str) -> int:
@@ -36,3 +36,23 @@ def tuplify(x: Any) -> Any:
     if isinstance(x, list):
         return tuple(tuplify(v) for v in x)
     return x
+
+
+#: The ``--sigp`` option's help (``sigp plan``, ``sigp export``).
+SIGP_HELP = ("SIGPConfig override (YAML value), repeatable, e.g. --sigp ped_noise_scale=0.05 (your tracker's "
+             "noise); a field that sets a learned value replaces it")
+
+
+def config_overrides(items: Optional[Sequence[str]]) -> Dict[str, Any]:
+    """``--sigp KEY=VALUE`` items as ``SIGPConfig`` changes (YAML lists as tuples); an
+    unknown field is a one-line error naming it (the values are checked by ``SIGPConfig``)."""
+    import dataclasses
+
+    from .config import SIGPConfig
+
+    changes = {k: tuplify(v) for k, v in parse_kv(items, "--sigp").items()}
+    known = {f.name for f in dataclasses.fields(SIGPConfig)}
+    unknown = sorted(set(changes) - known)
+    if unknown:
+        raise ValueError(f"--sigp: unknown SIGPConfig field(s) {unknown}; valid: {', '.join(sorted(known))}")
+    return changes

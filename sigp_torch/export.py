@@ -411,19 +411,6 @@ def load_planner_for_export(checkpoint: Optional[str] = "default", robot: Option
     return SIGPPlanner.for_robot(robot, checkpoint=ckpt)
 
 
-def config_overrides(items) -> dict:
-    """``--sigp KEY=VALUE`` items as ``SIGPConfig`` changes (YAML lists as tuples); an
-    unknown field is a one-line error naming it."""
-    from .cli_types import parse_kv, tuplify
-
-    changes = {k: tuplify(v) for k, v in parse_kv(items, "--sigp").items()}
-    known = {f.name for f in dataclasses.fields(SIGPConfig)}
-    unknown = sorted(set(changes) - known)
-    if unknown:
-        raise ValueError(f"--sigp: unknown SIGPConfig field(s) {unknown}; valid: {', '.join(sorted(known))}")
-    return changes
-
-
 def cmd_export(args) -> int:
     if not args.out and not args.parity:
         raise ValueError("give --out FILE (and/or --parity N)")
@@ -435,6 +422,8 @@ def cmd_export(args) -> int:
         planner = load_planner_for_export(args.checkpoint, args.robot)
     except OSError as err:
         raise ValueError(f"--checkpoint {args.checkpoint}: {err}") from None
+    from .cli_types import config_overrides
+
     changes = config_overrides(getattr(args, "sigp", None))
     changes.update({k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)})
     if changes:

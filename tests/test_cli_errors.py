@@ -75,3 +75,21 @@ def test_evaluate_prints_the_window_summary(capsys):
             f"{s.rejected['track_too_short']} track too short, {s.rejected['gap_in_track']} gap in track, "
             f"{s.rejected['track_ends_in_window']} track ends in window")
     assert want in err, err
+
+
+def test_plan_takes_config_overrides(capsys):
+    """``sigp plan --sigp KEY=VALUE`` plans with the changed config (the JSON's score
+    equals the planner's on the demo scene), bad keys and values are one line."""
+    import json
+
+    from sigp_torch import SIGPConfig, SIGPPlanner
+    from sigp_torch.scenes import demo_scene
+
+    assert main(["plan", "--json", "--sigp", "ped_noise_scale=0.05", "--sigp", "robot_speeds=[0.5, 1.0]"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    want = SIGPPlanner(SIGPConfig(ped_noise_scale=0.05, robot_speeds=(0.5, 1.0))).eval()
+    ref = want.plan(*demo_scene())
+    assert got["score"] == pytest.approx(float(ref.score), rel=1e-6)
+    assert got["robot_basis"] == int(ref.robot_basis)
+    _one_line_error(capsys, ["plan", "--sigp", "nope=1"], "unknown SIGPConfig field(s) ['nope']")
+    _one_line_error(capsys, ["plan", "--sigp", "ped_acceleration=0"], "SIGPConfig.ped_acceleration")

@@ -6,6 +6,7 @@ __all__ = ["add_parsers"]
 def add_parsers(subparsers) -> None:
     """Add ``export`` to the ``sigp`` subparsers."""
     from .. import export
+    from ..cli_types import SIGP_HELP
     from ..config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES
 
     parser = subparsers.add_parser("export", help="export the planner as TorchScript (or torch.export) for deployment",
@@ -21,9 +22,7 @@ def add_parsers(subparsers) -> None:
     parser.add_argument("--overlap", choices=OVERLAP_MODES, help="override the checkpoint's overlap mode")
     parser.add_argument("--pointwise-method", dest="pointwise_method", choices=POINTWISE_METHODS)
     parser.add_argument("--selection", choices=SELECTION_MODES, help="override the checkpoint's selection mode")
-    parser.add_argument("--sigp", action="append", default=[], metavar="KEY=VALUE",
-                        help="SIGPConfig override (YAML value), repeatable, e.g. --sigp ped_noise_scale=0.05 "
-                             "(your tracker's noise); a field that sets a learned value replaces it")
+    parser.add_argument("--sigp", action="append", default=[], metavar="KEY=VALUE", help=SIGP_HELP)
     parser.add_argument("--parity", type=int, metavar="N", default=0,
                         help="check the exported module against SIGPPlanner.plan on N random scenes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the parity scenes")

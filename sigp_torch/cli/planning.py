@@ -2,7 +2,7 @@
 import json
 import sys
 
-from ..cli_types import positive_int
+from ..cli_types import SIGP_HELP, config_overrides, positive_int
 from ..config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
 
 __all__ = ["add_parsers", "cmd_plan", "cmd_benchmark", "OBJECTIVES"]
@@ -27,7 +27,8 @@ def _planner(args):
         planner = load_crowd_model(args.checkpoint)
     else:
         planner = SIGPPlanner(SIGPConfig())
-    changes = {k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)}
+    changes = config_overrides(getattr(args, "sigp", None))
+    changes.update({k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)})
     return planner.replace(**changes) if changes else planner
 
 
@@ -78,6 +79,7 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--pointwise-method", dest="pointwise_method", choices=POINTWISE_METHODS)
     p.add_argument("--checkpoint", help="learned crowd model from a checkpoint (.pt, or 'default' for the "
                    "shipped one) on the default robot side; default: heuristic priors")
+    p.add_argument("--sigp", action="append", default=[], metavar="KEY=VALUE", help=SIGP_HELP)
     p.set_defaults(func=cmd_plan)
 
     b = subparsers.add_parser("benchmark", help="time plan() per selection mode on one thread")
