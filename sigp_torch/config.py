@@ -162,7 +162,7 @@ class SIGPConfig(InferenceConfig, RobotSideConfig, CrowdModelConfig):
             random acceleration, the initial ``acceleration`` of the crowd
             model's kernel (a saved checkpoint's config holds the learned one):
             how fast a walker's predicted position spreads beyond constant
-            velocity (variance ``q t^3 / 3`` at ``t`` s ahead). 0.1: 0.15, 0.2 and
+            velocity (variance ``q t^3 / 3`` at ``t`` s ahead). Default 0.1; 0.15, 0.2 and
             0.3, measured at the tuning seeds, made the robot slower in every
             scenario and safer only among crowdnav_pp's goal-changing people
             (README); the likelihood fitted on recorded crowds gives 0.03-0.05.
