@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-from ..cli_types import parse_kv as _parse_kv, positive_int, tuplify as _tuplify
+from ..cli_types import config_overrides, parse_kv as _parse_kv, positive_int
 from ..sim.report import format_table, results_json
 from .common import add_bag_arguments
 
@@ -179,7 +179,7 @@ def _run(
             if not Path(data_dir).is_dir():
                 raise ValueError(f"--data: not a directory: {data_dir}")
             scenario = load_scenario(scenario_name, {**overrides, "data_dir": data_dir})
-        sigp_overrides = {k: _tuplify(v) for k, v in _parse_kv(sigp_items, "--sigp").items()}
+        sigp_overrides = config_overrides(sigp_items)
     except (ValueError, FileNotFoundError) as exc:
         print(f"sigp: {exc}", file=err)
         return 2

@@ -87,11 +87,11 @@ def run_grid(scenarios: Sequence[str], grid: Dict[str, List[Any]], episodes: int
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from ..cli_types import parse_kv as _parse_kv, tuplify as _tuplify
+    from ..cli_types import config_overrides, tuplify as _tuplify
 
     try:
         grid = {k: [_tuplify(v) for v in vals] for k, vals in parse_grid(args.grid).items()}
-        fixed = {k: _tuplify(v) for k, v in _parse_kv(args.sigp, "--sigp").items()}
+        fixed = config_overrides(args.sigp)
         scenarios = [s.strip() for s in args.scenario.split(",") if s.strip()]
         if args.episodes < 1:
             raise ValueError("--episodes must be >= 1")
