@@ -91,10 +91,12 @@ def build_proposer(spec: Dict[str, Any], config: SIGPConfig) -> nn.Module:
     raise ValueError(f"unknown proposer {name!r} in checkpoint (known: 'heuristic', 'learned')")
 
 
+#: Crowd config fields that are the crowd kernel's initial values (its raw parameter, behind a softplus).
+KERNEL_CONFIG_FIELDS = {"ped_noise_scale": "raw_noise_scale", "ped_acceleration": "raw_acceleration"}
+
 #: The config fields ``planner_to_dict`` writes with the trained values of the parameters
 #: they initialise (so a saved config differs from the training config in exactly these).
-LEARNED_CONFIG_FIELDS = ("ped_flex_scales", "robot_flex_scales", "ped_speed_offset", "ped_noise_scale",
-                         "ped_acceleration")
+LEARNED_CONFIG_FIELDS = ("ped_flex_scales", "robot_flex_scales", "ped_speed_offset") + tuple(KERNEL_CONFIG_FIELDS)
 
 
 def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
@@ -112,8 +114,8 @@ def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -
         offset = planner.crowd.speed_offset()
         if offset.numel():  # the learned offset of the speed-dependent flexibility
             d["ped_speed_offset"] = float(offset[0])
-        d["ped_noise_scale"] = float(planner.crowd.kernel.noise_scale())  # the learned tracking noise
-        d["ped_acceleration"] = float(planner.crowd.kernel.acceleration())  # and random acceleration
+        for field, leaf in KERNEL_CONFIG_FIELDS.items():  # the learned tracking noise and acceleration
+            d[field] = float(nn.functional.softplus(getattr(planner.crowd.kernel, leaf)))
     state = {k: v.detach().cpu().clone() for k, v in planner.state_dict().items()}
     return {"format": FORMAT, "version": VERSION, "config": d, "proposer": proposer_spec(planner.proposer),
             "state_dict": state, "meta": dict(meta or {})}
@@ -177,10 +179,6 @@ def read_checkpoint(path: Optional[PathLike], planner_cls: Type[nn.Module]) -> D
     data = upgrade_checkpoint(data)
     validate_checkpoint(data, planner_cls, str(p))
     return data
-
-
-#: Crowd config fields that are the crowd kernel's initial values (raw parameter leaf).
-KERNEL_CONFIG_FIELDS = {"ped_noise_scale": "raw_noise_scale", "ped_acceleration": "raw_acceleration"}
 
 
 def upgrade_checkpoint(data: Any) -> Any:
@@ -304,7 +302,7 @@ def validate_checkpoint(data: Any, planner_cls: Type[nn.Module], source: str = "
 #: keys they initialise): ``load_crowd_model`` given one keeps the given value instead of the
 #: stored one (flexibility scales with a uniform prior over them), so config and model agree.
 VALUE_FIELDS = {"ped_flex_scales": ("raw_flex", "flex_logits"), "ped_speed_offset": ("raw_speed_offset",),
-                "ped_noise_scale": ("kernel.raw_noise_scale",), "ped_acceleration": ("kernel.raw_acceleration",)}
+                **{f: ("kernel." + leaf,) for f, leaf in KERNEL_CONFIG_FIELDS.items()}}
 #: The robot-side config fields that set a planner parameter's value (its state-dict keys).
 ROBOT_VALUE_FIELDS = {"robot_flex_scales": ("raw_robot_flex", "robot_flex_logits")}
 
