@@ -44,6 +44,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import torch
 
 from .config import SIGPConfig
+from .horizon_metrics import STEP_METRICS, step_metrics, step_table  # noqa: F401 (re-exported)
 from .focal import choose_ego, collate_focal, constant_velocity, with_dummy_slot  # noqa: F401 (re-exported)
 from .learn import (JointTerms, bases_log_density, crowd_posterior, fan_intents, intent_ranking, joint_terms,
                     split_ego)
@@ -53,6 +54,8 @@ from .select import logsumexp_star
 #: Model names, in table order.
 LEARNED = "sIGP learned"
 NO_INTERACTION = "sIGP learned, no interaction"
+#: ``--checkpoint none``: the heuristic crowd model of the navigation defaults in the learned model's place.
+HEURISTIC = "sIGP heuristic (navigation defaults)"
 UNTRAINED = "sIGP untrained (fan of 20)"
 #: The untrained fan's tracking noise (m): the kernel default its tables were measured
 #: with (``SIGPConfig.ped_noise_scale`` is now 0.02, chosen for navigation).
@@ -99,6 +102,13 @@ def untrained_planner(config: SIGPConfig) -> SIGPPlanner:
                               robot_flex_scales=(0.25,), ped_noise_scale=UNTRAINED_NOISE_SCALE,
                               ped_acceleration=UNTRAINED_ACCELERATION)
     return SIGPPlanner(cfg).eval()
+
+
+def heuristic_planner(config: SIGPConfig) -> SIGPPlanner:
+    """The crowd model ``sigp simulate`` uses without ``--checkpoint`` (the crowd part of
+    ``SIGPConfig()``: heuristic kernel, flexibility scales, intentions and tracking noise)
+    on ``config``'s ego (robot) side."""
+    return SIGPPlanner(config.with_part(SIGPConfig().part("crowd"))).eval()
 
 
 def no_interaction(terms: JointTerms) -> JointTerms:
@@ -154,7 +164,7 @@ def joint_log_likelihoods(terms: JointTerms, log_lambdas: Sequence[torch.Tensor]
 
 @torch.no_grad()
 def evaluate_batch(planner: SIGPPlanner, batch: Dict[str, torch.Tensor], obs_len: int, top: int = 20,
-                   interaction: bool = True, also_without_interaction: bool = False
+                   interaction: bool = True, also_without_interaction: bool = False, by_step: bool = False
                    ) -> Dict[str, Dict[str, torch.Tensor]]:
     """Metrics of one batch of focal windows for one planner.
 
@@ -163,6 +173,7 @@ def evaluate_batch(planner: SIGPPlanner, batch: Dict[str, torch.Tensor], obs_len
     variant ``"interaction"`` / ``"no_interaction"``; ``nll`` is per window
     (``-loglik / count``) and ``loglik`` / ``count`` are included for pooling.
     The variants share the bases (and their densities of the true futures).
+    ``by_step`` adds ``step_metrics`` (``(B, T)`` each).
     """
     cfg = planner.config
     ego, crowd, cmask, has_ego = focal_split(batch, obs_len, cfg.torch_dtype)
@@ -186,15 +197,20 @@ def evaluate_batch(planner: SIGPPlanner, batch: Dict[str, torch.Tensor], obs_len
         met["loglik"] = loglik
         met["count"] = count
         met["has_ego"] = has_ego.to(cfg.torch_dtype)
+        if by_step:
+            met.update(step_metrics(post, terms.peds.mean[:, 0], terms.peds.var[:, 0], truth, num_flex))
         out[name] = met
     return out
 
 
-def cv_batch(batch: Dict[str, torch.Tensor], obs_len: int) -> Dict[str, torch.Tensor]:
-    """Constant-velocity metrics ``(B,)`` of the focal agents."""
+def cv_batch(batch: Dict[str, torch.Tensor], obs_len: int, by_step: bool = False) -> Dict[str, torch.Tensor]:
+    """Constant-velocity metrics ``(B,)`` of the focal agents (``by_step``: also its
+    ``step_error (B, T)``; it has no density, so no ``step_nll``)."""
     pos = batch["positions"].to(torch.float64)
     pred = constant_velocity(pos[:, 0, :obs_len], pos.shape[2] - obs_len)
     met = displacement_metrics(pred.unsqueeze(1), torch.zeros(pos.shape[0], 1, dtype=pos.dtype), pos[:, 0, obs_len:])
+    if by_step:
+        met["step_error"] = torch.sqrt(((pred - pos[:, 0, obs_len:]) ** 2).sum(-1))
     return met
 
 
@@ -208,8 +224,9 @@ class _Acc:
     def add(self, model: str, index: torch.Tensor, met: Dict[str, torch.Tensor]) -> None:
         per_model = self.values.setdefault(model, OrderedDict())
         for k, v in met.items():
-            if k not in per_model:
-                per_model[k] = torch.full((len(self.scenes),), float("nan"), dtype=torch.float64)
+            if k not in per_model:  # (windows,) or, for STEP_METRICS, (windows, T)
+                per_model[k] = torch.full((len(self.scenes),) + tuple(v.shape[1:]), float("nan"),
+                                          dtype=torch.float64)
             per_model[k][index] = v.detach().to(torch.float64)
 
     def table(self) -> Dict[str, Dict[str, Dict[str, float]]]:
@@ -223,19 +240,26 @@ class _Acc:
             rows: Dict[str, Dict[str, float]] = OrderedDict()
             for sc, idx in index.items():
                 n = int(idx.numel())
-                d = {k: float(v[idx].sum()) for k, v in vals.items()}
-                row: Dict[str, float] = {"windows": n}
+                d = {k: float(v[idx].sum()) for k, v in vals.items() if k not in STEP_METRICS}
+                row: Dict[str, Any] = {"windows": n}
+                for k in STEP_METRICS:
+                    if k in vals:
+                        row[k] = (vals[k][idx].sum(0) / n).tolist()
                 for k in ("ade", "fde", "min_ade", "min_fde"):
                     row[k] = d[k] / n
                 if "loglik" in d:
                     row["nll"] = -d["loglik"] / d["count"]
                     row["ego_share"] = d["has_ego"] / n
                 rows[sc] = row
-            avg: Dict[str, float] = {"windows": int(sum(r["windows"] for r in rows.values()))}
+            avg: Dict[str, Any] = {"windows": int(sum(r["windows"] for r in rows.values()))}
             for k in ("ade", "fde", "min_ade", "min_fde", "nll", "ego_share"):
                 vals_k = [r[k] for r in rows.values() if k in r]
                 if vals_k:
                     avg[k] = sum(vals_k) / len(vals_k)
+            for k in STEP_METRICS:
+                lists = [r[k] for r in rows.values() if k in r]
+                if lists:
+                    avg[k] = [sum(col) / len(col) for col in zip(*lists)]
             rows["average"] = avg
             res[model] = rows
         return res
@@ -254,13 +278,16 @@ def batch_order(windows: Sequence[Any], obs_len: int) -> List[int]:
 
 def evaluate_windows(windows: Sequence[Any], planner: SIGPPlanner, obs_len: int, *, top: int = 20,
                      batch_size: int = 16, baselines: bool = True, progress: bool = True,
-                     untrained: Optional[SIGPPlanner] = None) -> Dict[str, Dict[str, Dict[str, float]]]:
+                     untrained: Optional[SIGPPlanner] = None, by_step: bool = False, label: str = LEARNED
+                     ) -> Dict[str, Dict[str, Dict[str, Any]]]:
     """Run the benchmark on focal ``windows`` (a sequence of ``Window``).
 
     Returns ``{model: {scene | "average": {metric: value}}}`` for the learned
     model and, with ``baselines``, the learned model without interaction, the
     untrained heuristic sIGP and constant velocity (same windows). Batches
-    are formed in ``batch_order`` (results do not depend on it).
+    are formed in ``batch_order`` (results do not depend on it). ``by_step``
+    adds ``STEP_METRICS`` (lists of ``T`` per-step means, ``step_metrics``).
+    ``label`` names ``planner``'s rows (``label`` and ``label + ", no interaction"``).
     """
     acc = _Acc([w.scene for w in windows])
     heur = untrained if untrained is not None else (untrained_planner(planner.config) if baselines else None)
@@ -278,12 +305,13 @@ def evaluate_windows(windows: Sequence[Any], planner: SIGPPlanner, obs_len: int,
         chunk = order[start:start + batch_size]
         idx = torch.tensor(chunk, dtype=torch.long)
         batch = collate_focal([windows[i] for i in chunk])
-        res = evaluate_batch(planner, batch, obs_len, top, interaction=True, also_without_interaction=baselines)
-        acc.add(LEARNED, idx, res["interaction"])
+        res = evaluate_batch(planner, batch, obs_len, top, interaction=True, also_without_interaction=baselines,
+                             by_step=by_step)
+        acc.add(label, idx, res["interaction"])
         if baselines:
-            acc.add(NO_INTERACTION, idx, res["no_interaction"])
-            acc.add(UNTRAINED, idx, evaluate_batch(heur, batch, obs_len, top)["interaction"])
-            acc.add(CV, idx, cv_batch(batch, obs_len))
+            acc.add(f"{label}, no interaction", idx, res["no_interaction"])
+            acc.add(UNTRAINED, idx, evaluate_batch(heur, batch, obs_len, top, by_step=by_step)["interaction"])
+            acc.add(CV, idx, cv_batch(batch, obs_len, by_step))
         if bar is not None:
             bar.update(len(chunk))
     if bar is not None:
@@ -380,7 +408,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(int(args.threads))
     keep_freed_memory()
-    planner = load_planner(args.checkpoint)
+    heuristic = args.checkpoint is not None and str(args.checkpoint).lower() == "none"
+    # none: the navigation defaults' heuristic crowd model, on the shipped default's ego side
+    planner = heuristic_planner(load_planner(None).config) if heuristic else load_planner(args.checkpoint)
     if args.pred != planner.config.horizon:
         print(f"sigp evaluate: --pred {args.pred} differs from the checkpoint's horizon "
               f"{planner.config.horizon}", file=sys.stderr)
@@ -403,12 +433,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     summary = getattr(windows, "summary", None)
     if summary is not None:
         print(f"sigp evaluate: {summary.describe()}", file=sys.stderr)
-    overlap = train_overlap_note(args.checkpoint, windows)
+    overlap = None if heuristic else train_overlap_note(args.checkpoint, windows)
     if overlap is not None:
         print(f"sigp evaluate: {overlap['warning']}", file=sys.stderr)
     t0 = time.perf_counter()
     res = evaluate_windows(windows, planner, args.obs, top=args.top, batch_size=args.batch_size,
-                           baselines=not args.no_baselines, progress=not args.no_progress)
+                           baselines=not args.no_baselines, progress=not args.no_progress, by_step=args.by_step,
+                           label=HEURISTIC if heuristic else LEARNED)
     secs = time.perf_counter() - t0
     if args.json:
         print(json.dumps({"checkpoint": args.checkpoint or "default", "obs": args.obs, "pred": args.pred,
@@ -417,6 +448,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                           "results": res}, indent=2))
     else:
         print(markdown_table(res, args.top))
+        if args.by_step:
+            print("\nBy horizon (average over scenes):\n" + step_table(res, planner.config.dt))
         print(f"\n{len(windows)} windows in {secs:.1f} s; ego = nearest neighbour observed over the whole "
               f"window (goal: its last position); predicted = the focal agent.")
     if args.plot:

@@ -16,7 +16,9 @@ def add_parsers(subparsers) -> None:
                     "sIGP and the learned sIGP without interaction, on the same focal windows. The focal agent "
                     "is predicted; its nearest complete neighbour plays the ego (robot) with its own goal.",
     )
-    p.add_argument("--checkpoint", default=None, help="planner checkpoint (default: the shipped default)")
+    p.add_argument("--checkpoint", default=None,
+                   help="planner checkpoint (default: the shipped default; 'none': the heuristic crowd model "
+                        "of the navigation defaults, what sigp simulate uses without --checkpoint)")
     p.add_argument("--data", default=None, metavar="DIR", help="folder (or file) of frame/ped/x/y recordings")
     p.add_argument("--split", default=None, metavar="SCENE",
                    help="evaluate the test part of a leave-one-out fold (eth, hotel, univ, zara1, zara2)")
@@ -30,6 +32,9 @@ def add_parsers(subparsers) -> None:
                    help="torch threads (default 1: on busy shared cores more threads spin waiting for each "
                         "other; 0: torch's default)")
     p.add_argument("--no-baselines", action="store_true", help="only the learned model")
+    p.add_argument("--by-step", action="store_true",
+                   help="also each future step's most likely error and the NLL of the true position at that "
+                        "step alone (calibration by horizon, e.g. at a planner's safety horizon)")
     p.add_argument("--json", action="store_true", help="print JSON instead of the Markdown table")
     p.add_argument("--plot", default=None, metavar="DIR", help="write pictures of a few windows to DIR")
     p.add_argument("--plot-count", type=int, default=4)

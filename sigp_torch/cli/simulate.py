@@ -100,6 +100,10 @@ def add_parsers(subparsers) -> None:
     sim.add_argument("--log", default=None, metavar="DIR",
                      help="one MCAP file per episode, DIR/<planner>_<index>.mcap (Foxglove schemas, JSON): robot, "
                      "people, goal, the chosen GP mean and 1-sigma tube per step; --json's episodes name them")
+    sim.add_argument("--tracks", default=None, metavar="DIR",
+                     help="the simulated people's true tracks, one 'frame ped x y' file per episode, "
+                     "DIR/<planner>_<index>.txt, resampled at 0.4 s like ETH/UCY (for sigp evaluate --data DIR "
+                     "or training)")
     sim.add_argument("--animate", nargs="?", const="", default=None, metavar="DIR",
                      help="a GIF (and MP4 with ffmpeg) of each plotted episode (--plot-episodes per planner), "
                      "one frame per state (steps + 1), into DIR/<planner>_<index>.gif (default DIR: --plot's)")
@@ -154,6 +158,7 @@ def _run(
     progress: bool,
     log_dir: Optional[str] = None,
     animate_dir: Optional[str] = None,
+    tracks_dir: Optional[str] = None,
     stop: Any = None,
 ) -> int:
     from ..sim.controllers import planner_names
@@ -195,7 +200,8 @@ def _run(
     try:  # before any episode: an output that cannot be written fails now, not after the run
         if json_path not in (None, "-"):
             check_output_file(json_path, "--json")
-        for flag, folder in (("--plot", plot_dir), ("--log", log_dir), ("--animate", animate_dir)):
+        for flag, folder in (("--plot", plot_dir), ("--log", log_dir), ("--animate", animate_dir),
+                             ("--tracks", tracks_dir)):
             if folder is not None:
                 check_output_dir(folder, flag)
     except OutputPathError as exc:
@@ -238,6 +244,11 @@ def _run(
         from ..sim.episode_log import write_episode_logs
 
         log_paths = write_episode_logs(results, log_dir)
+    track_paths: list = []
+    if tracks_dir is not None:
+        from ..sim.episode_tracks import write_episode_tracks
+
+        track_paths = write_episode_tracks(results, tracks_dir)
     payload = None
     if json_path is not None:
         payload = results_json(scenario, results, summary, seed=seed, visible=visible, elapsed=elapsed)
@@ -283,6 +294,8 @@ def _run(
     note = sys.stdout if json_path != "-" else err
     if log_paths:
         print(f"episode logs: {len(log_paths)} MCAP file(s) in {log_dir}", file=note)
+    if tracks_dir is not None:
+        print(f"people's tracks: {len(track_paths)} 'frame ped x y' file(s) in {tracks_dir}", file=note)
     if animate_dir is not None:
         from ..sim.animate import animate_run
 
@@ -308,6 +321,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return run_stoppable(
         _run,
         log_dir=args.log,
+        tracks_dir=args.tracks,
         animate_dir=animate_dir,
         scenario_name=args.scenario,
         planners_arg=args.planner,

@@ -1,0 +1,101 @@
+"""The people's tracks of simulated episodes as ``frame ped x y`` files.
+
+``sigp simulate --tracks DIR`` writes ``DIR/<planner>_<index>.txt`` per episode:
+the true positions of the simulated people (not the robot, not the noisy
+observations the planner sees), resampled at 0.4 s as in ETH/UCY (frame
+``10 k`` at ``k * 0.4`` s after the episode's first state), tab-separated, so
+that ``sigp evaluate --data DIR`` scores a crowd model's predictions on the
+simulated people and ``training`` can learn from them like any recording.
+
+Resampling is linear between two consecutive states of the simulation (its
+own ``dt``) and never extrapolates; a person who leaves the scene and comes
+back (``humans_present`` false in between) gets a new id for every unbroken
+presence, as the multisite conversions do for gaps. Ids count from 1 in order
+of first appearance (then simulation index).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["PERIOD", "FRAME_STEP", "episode_tracks", "write_episode_tracks", "tracks_file_name"]
+
+#: Time between two rows of a track (s) and the frame-number step per row, as in ETH/UCY.
+PERIOD = 0.4
+FRAME_STEP = 10
+
+
+def _runs(present: np.ndarray) -> Sequence[tuple[int, int]]:
+    """``(first, last)`` state indices of each unbroken run of ``True`` in ``present (S + 1,)``."""
+    runs = []
+    start = None
+    for k, p in enumerate(present):
+        if p and start is None:
+            start = k
+        if not p and start is not None:
+            runs.append((start, k - 1))
+            start = None
+    if start is not None:
+        runs.append((start, len(present) - 1))
+    return runs
+
+
+def episode_tracks(humans_pos: np.ndarray, humans_present: np.ndarray, dt: float,
+                   period: float = PERIOD) -> np.ndarray:
+    """Rows ``(frame, ped, x, y)`` ``(R, 4)`` of the people of one episode, sorted by
+    frame then ped.
+
+    Args:
+        humans_pos: ``(S + 1, n, 2)`` positions at the states (state ``k`` at ``k * dt``).
+        humans_present: ``(S + 1, n)`` bool, True where the person is in the scene.
+        dt: the simulation step (s); period: the resampling step (s).
+    """
+    if not (dt > 0 and period > 0):
+        raise ValueError(f"episode_tracks: dt and period must be > 0, got {dt} and {period}")
+    pos = np.asarray(humans_pos, dtype=np.float64)
+    present = np.asarray(humans_present, dtype=bool)
+    pieces = []
+    for i in range(pos.shape[1]):
+        for first, last in _runs(present[:, i]):
+            t = np.arange(first, last + 1) * dt
+            ks = np.arange(int(np.ceil(t[0] / period - 1e-9)), int(np.floor(t[-1] / period + 1e-9)) + 1)
+            if ks.size == 0:
+                continue
+            grid = ks * period
+            x = np.interp(grid, t, pos[first:last + 1, i, 0])
+            y = np.interp(grid, t, pos[first:last + 1, i, 1])
+            pieces.append((int(ks[0]), i, ks, x, y))
+    rows = []
+    for ped, (_, _, ks, x, y) in enumerate(sorted(pieces, key=lambda p: (p[0], p[1])), start=1):
+        rows.append(np.stack((ks * FRAME_STEP, np.full(ks.shape, ped), x, y), -1))
+    if not rows:
+        return np.zeros((0, 4))
+    out = np.concatenate(rows)
+    return out[np.lexsort((out[:, 1], out[:, 0]))]
+
+
+def tracks_file_name(planner: str, index: int) -> str:
+    """``<planner>_<index>.txt``."""
+    return f"{planner}_{index}.txt"
+
+
+def write_episode_tracks(results: dict[str, list], out_dir: Path | str, period: float = PERIOD) -> list[Path]:
+    """One tracks file per episode (``tracks_file_name``) in ``out_dir``; an episode
+    with no one in it is skipped. Returns the paths written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for planner, rs in results.items():
+        for r in rs:
+            rows = episode_tracks(r.humans_pos, r.humans_present, float(r.dt), period)
+            if rows.shape[0] == 0:
+                continue
+            path = out / tracks_file_name(planner, r.index)
+            with open(path, "w", encoding="utf-8") as f:
+                for frame, ped, x, y in rows:
+                    f.write(f"{int(frame)}\t{int(ped)}\t{x:.3f}\t{y:.3f}\n")
+            paths.append(path)
+    return paths
