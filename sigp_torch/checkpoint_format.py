@@ -91,7 +91,8 @@ def build_proposer(spec: Dict[str, Any], config: SIGPConfig) -> nn.Module:
     raise ValueError(f"unknown proposer {name!r} in checkpoint (known: 'heuristic', 'learned')")
 
 
-#: Crowd config fields that are the crowd kernel's initial values (its raw parameter, behind a softplus).
+#: Crowd config fields that are the crowd kernel's initial values (its raw parameter, behind a softplus;
+#: the kernel's accessor of the value is the leaf's name without ``raw_``).
 KERNEL_CONFIG_FIELDS = {"ped_noise_scale": "raw_noise_scale", "ped_acceleration": "raw_acceleration"}
 
 #: The config fields ``planner_to_dict`` writes with the trained values of the parameters
@@ -115,7 +116,7 @@ def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -
         if offset.numel():  # the learned offset of the speed-dependent flexibility
             d["ped_speed_offset"] = float(offset[0])
         for field, leaf in KERNEL_CONFIG_FIELDS.items():  # the learned tracking noise and acceleration
-            d[field] = float(nn.functional.softplus(getattr(planner.crowd.kernel, leaf)))
+            d[field] = float(getattr(planner.crowd.kernel, leaf.removeprefix("raw_"))())  # the kernel's accessor
     state = {k: v.detach().cpu().clone() for k, v in planner.state_dict().items()}
     return {"format": FORMAT, "version": VERSION, "config": d, "proposer": proposer_spec(planner.proposer),
             "state_dict": state, "meta": dict(meta or {})}
