@@ -3,7 +3,7 @@ usage error, exit code 2) and the ``KEY=VALUE`` option parser."""
 import argparse
 from typing import Any, Dict, Optional, Sequence
 
-__all__ = ["config_overrides", "parse_kv", "positive_int", "tuplify", "SIGP_HELP"]
+__all__ = ["config_overrides", "planner_changes", "parse_kv", "positive_int", "tuplify", "SIGP_HELP"]
 
 
 def positive_int(text: str) -> int:
@@ -55,4 +55,13 @@ def config_overrides(items: Optional[Sequence[str]]) -> Dict[str, Any]:
     unknown = sorted(set(changes) - known)
     if unknown:
         raise ValueError(f"--sigp: unknown SIGPConfig field(s) {unknown}; valid: {', '.join(sorted(known))}")
+    return changes
+
+
+def planner_changes(args: argparse.Namespace) -> Dict[str, Any]:
+    """The ``SIGPConfig`` changes of ``sigp plan`` / ``sigp export``: ``--sigp`` items
+    (``config_overrides``), then ``--overlap``, ``--selection``, ``--pointwise-method``
+    where given (those flags win over a ``--sigp`` of the same field)."""
+    changes = config_overrides(getattr(args, "sigp", None))
+    changes.update({k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)})
     return changes

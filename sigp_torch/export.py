@@ -422,10 +422,9 @@ def cmd_export(args) -> int:
         planner = load_planner_for_export(args.checkpoint, args.robot)
     except OSError as err:
         raise ValueError(f"--checkpoint {args.checkpoint}: {err}") from None
-    from .cli_types import config_overrides
+    from .cli_types import planner_changes
 
-    changes = config_overrides(getattr(args, "sigp", None))
-    changes.update({k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)})
+    changes = planner_changes(args)
     if changes:
         planner = planner.replace(**changes)
     threads = torch.get_num_threads()

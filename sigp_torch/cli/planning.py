@@ -2,7 +2,7 @@
 import json
 import sys
 
-from ..cli_types import SIGP_HELP, config_overrides, positive_int
+from ..cli_types import SIGP_HELP, planner_changes, positive_int
 from ..config import OVERLAP_MODES, POINTWISE_METHODS, SELECTION_MODES, SIGPConfig
 
 __all__ = ["add_parsers", "cmd_plan", "cmd_benchmark", "OBJECTIVES"]
@@ -27,8 +27,7 @@ def _planner(args):
         planner = load_crowd_model(args.checkpoint)
     else:
         planner = SIGPPlanner(SIGPConfig())
-    changes = config_overrides(getattr(args, "sigp", None))
-    changes.update({k: getattr(args, k) for k in ("overlap", "selection", "pointwise_method") if getattr(args, k, None)})
+    changes = planner_changes(args)
     return planner.replace(**changes) if changes else planner
 
 
