@@ -11,19 +11,25 @@ intention proposer) and puts it on a planner whose robot side is the caller's
 (the checkpoints are fitted with pedestrians in the robot's role, whose robot
 side does not describe a robot).
 """
+import os
+from pathlib import Path
 from typing import Any, Dict, Optional
+
+import torch
 
 from . import checkpoint_format as _fmt
 from .checkpoint_format import (CROWD_FIELDS, DEFAULT_NAME, FORMAT, LEGACY_CONFIG_VALUES, MAGNITUDE_LIMIT,
-                                POSITIVE_RANGE, VERSION, PathLike, build_proposer, default_checkpoint_path,
-                                planner_to_dict, proposer_spec, save_planner, stored_config, upgrade_checkpoint)
+                                NAVIGATION_FIELDS, NAVIGATION_KEY, POSITIVE_RANGE, VERSION, PathLike, build_proposer,
+                                default_checkpoint_path, navigation_settings, planner_to_dict, proposer_spec,
+                                save_planner, stored_config, upgrade_checkpoint, with_navigation_settings)
 from .config import SIGPConfig
 from .planner import SIGPPlanner
 
-__all__ = ["CROWD_FIELDS", "DEFAULT_NAME", "FORMAT", "LEGACY_CONFIG_VALUES", "MAGNITUDE_LIMIT", "POSITIVE_RANGE",
-           "VERSION", "PathLike", "build_proposer", "default_checkpoint_path", "load_crowd_model", "load_planner",
-           "planner_from_dict", "planner_to_dict", "proposer_spec", "read_checkpoint", "save_planner",
-           "stored_config", "upgrade_checkpoint", "validate_checkpoint"]
+__all__ = ["CROWD_FIELDS", "DEFAULT_NAME", "FORMAT", "LEGACY_CONFIG_VALUES", "MAGNITUDE_LIMIT", "NAVIGATION_FIELDS",
+           "NAVIGATION_KEY", "POSITIVE_RANGE", "VERSION", "PathLike", "build_proposer", "default_checkpoint_path",
+           "load_crowd_model", "load_planner", "navigation_settings", "planner_from_dict", "planner_to_dict",
+           "proposer_spec", "read_checkpoint", "save_navigation_settings", "save_planner", "stored_config",
+           "upgrade_checkpoint", "validate_checkpoint", "with_navigation_settings"]
 
 
 def read_checkpoint(path: Optional[PathLike] = None) -> Dict[str, Any]:
@@ -52,8 +58,29 @@ def load_planner(path: Optional[PathLike] = None, **config_changes: Any) -> SIGP
 
 
 def load_crowd_model(path: Optional[PathLike] = None, config: Optional[SIGPConfig] = None,
-                     **config_changes: Any) -> SIGPPlanner:
+                     navigation: bool = True, **config_changes: Any) -> SIGPPlanner:
     """A ``SIGPPlanner`` with a checkpoint's learned crowd model and a robot side of your own
-    (``config``, default ``SIGPConfig()``, then ``config_changes``); see
-    ``checkpoint_format.load_crowd_model``. ``path=None``: the shipped default checkpoint."""
-    return _fmt.load_crowd_model(path, SIGPPlanner, config, **config_changes)
+    (``config``, default ``SIGPConfig()``, then the checkpoint's navigation settings unless
+    ``navigation=False``, then ``config_changes``); see ``checkpoint_format.load_crowd_model``.
+    ``path=None``: the shipped default checkpoint."""
+    return _fmt.load_crowd_model(path, SIGPPlanner, config, navigation, **config_changes)
+
+
+def save_navigation_settings(path: PathLike, out: Optional[PathLike] = None, note: Optional[str] = None,
+                             **settings: Any) -> Path:
+    """Store the navigation settings tuned with the crowd model of the checkpoint ``path``
+    (``InferenceConfig`` fields, e.g. ``max_collision_prob=0.3``; they replace all stored
+    ones; none: clear them) in its ``meta`` and write it to ``out`` (default: ``path``).
+    ``note``: how they were chosen (kept as ``meta["navigation_note"]``). The tensors and
+    config are unchanged. Returns the written path."""
+    data = with_navigation_settings(read_checkpoint(path), note=note, **settings)
+    validate_checkpoint(data, str(path))
+    if out is not None:
+        target = Path(out)
+    else:
+        target = default_checkpoint_path() if path is None or str(path) == "default" else Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(target.name + ".tmp")
+    torch.save(data, tmp)
+    os.replace(tmp, target)
+    return target

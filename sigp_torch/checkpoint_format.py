@@ -6,7 +6,11 @@ A checkpoint is a ``dict`` that ``torch.load(path, weights_only=True)`` reads:
 * ``config``: ``SIGPConfig.to_dict()`` (plain lists, numbers and strings);
 * ``proposer``: ``{"name": "heuristic" | "learned", "kwargs": {...}}``;
 * ``state_dict``: the planner's parameters and buffers as tensors;
-* ``meta``: free-form plain data (fold, training time, validation NLL, ...).
+* ``meta``: free-form plain data (fold, training time, validation NLL, ...), and
+  optionally ``meta["navigation"]``: inference settings (``InferenceConfig``
+  fields, e.g. ``max_collision_prob``) tuned in navigation *with this crowd
+  model*; ``load_crowd_model`` applies them unless the caller sets the field
+  (``NAVIGATION_KEY``, ``navigation_settings``).
 
 This module reads, checks, upgrades and writes that format and rebuilds a
 planner of a class it is given (``planner_cls``, a ``SIGPPlanner`` or
@@ -25,7 +29,7 @@ import torch
 from torch import nn
 
 from .bases import HeuristicProposer
-from .config import CrowdModelConfig, SIGPConfig
+from .config import CrowdModelConfig, InferenceConfig, SIGPConfig
 from .crowd_model import CROWD_MODULE, upgrade_state_keys
 from .proposer import LearnedProposer
 from .resources import bundled_file
@@ -40,6 +44,12 @@ PathLike = Union[str, "os.PathLike[str]"]
 #: from the checkpoint by ``load_crowd_model``); every other field describes the
 #: robot and the planner's own settings.
 CROWD_FIELDS = tuple(f.name for f in dataclasses.fields(CrowdModelConfig))
+
+#: ``meta`` key of the navigation settings tuned with a checkpoint's crowd model.
+NAVIGATION_KEY = "navigation"
+#: The fields ``meta["navigation"]`` may set: the inference part of the config only
+#: (never the robot's body or limits, which belong to the robot, nor the crowd model).
+NAVIGATION_FIELDS = tuple(f.name for f in dataclasses.fields(InferenceConfig))
 
 #: Config fields added after checkpoints were first written, with the value that
 #: reproduces a checkpoint written before them (its config does not name them):
@@ -268,6 +278,7 @@ def validate_checkpoint(data: Any, planner_cls: Type[nn.Module], source: str = "
             raise ValueError(f"{source}: missing or malformed {key!r}")
     if "meta" in data and not isinstance(data["meta"], dict):
         raise ValueError(f"{source}: 'meta' must be a mapping")
+    navigation_settings(data, source)
     try:
         cfg = stored_config(data["config"])
     except (ValueError, TypeError) as err:
@@ -316,6 +327,38 @@ def value_keys(changes: Any) -> set:
     return keys | {k for f in changes for k in ROBOT_VALUE_FIELDS.get(f, ())}
 
 
+def navigation_settings(data: Dict[str, Any], source: str = "checkpoint") -> Dict[str, Any]:
+    """The navigation settings stored with a checkpoint's crowd model (``meta["navigation"]``:
+    ``InferenceConfig`` fields and values, e.g. ``{"max_collision_prob": 0.3}``; ``{}`` if none).
+    Each field must be one of ``NAVIGATION_FIELDS`` with a value ``SIGPConfig`` accepts; else a
+    ``ValueError`` naming ``source`` and the field."""
+    nav = (data.get("meta") or {}).get(NAVIGATION_KEY, {})
+    if not isinstance(nav, dict):
+        raise ValueError(f"{source}: meta[{NAVIGATION_KEY!r}] must be a mapping of config fields")
+    for key, value in nav.items():
+        if key not in NAVIGATION_FIELDS:
+            raise ValueError(f"{source}: meta[{NAVIGATION_KEY!r}] sets {key!r}, which is not an inference "
+                             f"setting (allowed: {', '.join(NAVIGATION_FIELDS)})")
+        try:
+            SIGPConfig.from_dict({key: value})
+        except (ValueError, TypeError) as err:
+            raise ValueError(f"{source}: meta[{NAVIGATION_KEY!r}][{key!r}] = {value!r}: {err}") from None
+    return dict(nav)
+
+
+def with_navigation_settings(data: Dict[str, Any], note: Optional[str] = None, **settings: Any) -> Dict[str, Any]:
+    """A copy of the checkpoint ``dict`` whose ``meta["navigation"]`` holds ``settings``
+    (``InferenceConfig`` fields; they replace any stored ones, all of them) and, if given,
+    ``meta["navigation_note"]`` (how they were chosen). Checked like ``navigation_settings``."""
+    meta = dict(data.get("meta") or {})
+    meta[NAVIGATION_KEY] = dict(settings)
+    if note is not None:
+        meta["navigation_note"] = str(note)
+    out = {**data, "meta": meta}
+    navigation_settings(out, "with_navigation_settings")
+    return out
+
+
 def planner_from_dict(data: Dict[str, Any], planner_cls: Type[nn.Module], **config_changes: Any) -> Any:
     """Rebuild a ``planner_cls`` from a checkpoint ``dict``; ``config_changes`` replace config fields.
     A parameter the changed config no longer fits is an error naming it (never dropped)."""
@@ -352,7 +395,7 @@ def load_planner(path: Optional[PathLike], planner_cls: Type[nn.Module], **confi
 
 
 def load_crowd_model(path: Optional[PathLike], planner_cls: Type[nn.Module], config: Optional[SIGPConfig] = None,
-                     **config_changes: Any) -> Any:
+                     navigation: bool = True, **config_changes: Any) -> Any:
     """A planner with a checkpoint's learned crowd model and a robot side of your own.
 
     The crowd model is the checkpoint's ``crowd`` sub-module (``CrowdModel``:
@@ -366,12 +409,18 @@ def load_crowd_model(path: Optional[PathLike], planner_cls: Type[nn.Module], con
     scales (with a uniform prior over them) instead of the learned ones, and
     ``ped_speed_offset`` that offset (``VALUE_FIELDS``).
 
+    ``navigation=True`` (the default) also applies the inference settings tuned
+    with this crowd model (``navigation_settings``, e.g. the contact limit that
+    matches its calibration) over ``config``; a field named in
+    ``config_changes`` keeps the caller's value. ``navigation=False``: ``config``'s.
+
     ``path=None``: the shipped default checkpoint.
     """
     data = read_checkpoint(path, planner_cls)
     stored = stored_config(data["config"])
     base = config if config is not None else SIGPConfig()
-    cfg = dataclasses.replace(base.with_part(stored.part("crowd")), **config_changes)
+    tuned = navigation_settings(data, str(path or "the default checkpoint")) if navigation else {}
+    cfg = dataclasses.replace(base.with_part(stored.part("crowd")), **{**tuned, **config_changes})
     planner = planner_cls(cfg, proposer=build_proposer(data["proposer"], cfg))
     prefix = CROWD_MODULE + "."
     state = {k[len(prefix):]: v for k, v in data["state_dict"].items() if k.startswith(prefix)}

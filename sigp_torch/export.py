@@ -437,7 +437,8 @@ def cmd_export(args) -> int:
             cfg = planner.config
             print(f"exported ({args.format}) to {path} in {time.perf_counter() - t0:.1f} s "
                   f"[robot {planner.profile.name}: radius {cfg.robot_radius} m, max speed {cfg.max_speed} m/s, "
-                  f"margin {cfg.safety_margin} m; crowd model {args.checkpoint}; overlap "
+                  f"margin {cfg.safety_margin} m; crowd model {args.checkpoint}; contact limit "
+                  f"{cfg.max_collision_prob:g} within {cfg.safety_horizon:g} s; overlap "
                   f"{cfg.overlap}/{cfg.pointwise_method}, selection {cfg.selection}]", file=sys.stderr)
             if not args.parity:
                 return 0

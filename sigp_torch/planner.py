@@ -404,16 +404,17 @@ class SIGPPlanner(nn.Module):
         a shipped name such as ``"default"`` or ``"differential_drive"``, or a YAML
         path; ``None``: ``"default"``) and a crowd model: ``checkpoint=None`` the
         heuristic priors, ``"default"`` or a path the learned crowd model of that
-        checkpoint (``checkpoint.load_crowd_model``). ``config_changes`` (``SIGPConfig``
-        fields) are applied last. ``plan()`` then also returns ``command``: the
-        first-step velocity limited by the profile's acceleration and, for a unicycle,
-        tracked as ``(v, omega)``."""
+        checkpoint (``checkpoint.load_crowd_model``, with the navigation settings tuned
+        with that crowd model). ``config_changes`` (``SIGPConfig`` fields) are applied
+        last. ``plan()`` then also returns ``command``: the first-step velocity limited
+        by the profile's acceleration and, for a unicycle, tracked as ``(v, omega)``."""
         prof = load_robot_profile(profile)
         cfg = dataclasses.replace(config_for_robot(prof), **config_changes)
         if checkpoint is None:
             planner = cls(cfg)
         else:
-            planner = checkpoint_format.load_crowd_model(checkpoint, cls, config=cfg)
+            # config_changes keep their values over the checkpoint's crowd part and navigation settings
+            planner = checkpoint_format.load_crowd_model(checkpoint, cls, config=cfg, **config_changes)
         planner.profile = prof
         planner.eval()
         return planner

@@ -23,7 +23,8 @@ def _planner(args):
     if getattr(args, "checkpoint", None):
         from ..checkpoint import load_crowd_model
 
-        # the checkpoint's learned crowd model on the default robot side
+        # the checkpoint's learned crowd model on the default robot side, with the navigation
+        # settings tuned with it (the --sigp items below are applied after them)
         planner = load_crowd_model(args.checkpoint)
     else:
         planner = SIGPPlanner(SIGPConfig())
@@ -43,7 +44,8 @@ def cmd_plan(args) -> int:
               "log_normaliser": float(out.log_normaliser), "method": out.method,
               "robot_mean": out.robot_mean.tolist(), "seconds": out.seconds, "warmup_seconds": warm,
               "objective": OBJECTIVES[planner.config.selection],
-              "config": {k: getattr(planner.config, k) for k in ("overlap", "selection", "pointwise_method")}}
+              "config": {k: getattr(planner.config, k) for k in ("overlap", "selection", "pointwise_method",
+                                                                  "safety_horizon", "max_collision_prob")}}
     if args.json:
         print(json.dumps(result, indent=2))
     else:

@@ -304,10 +304,11 @@ class SIGPController:
             if self.checkpoint is None:
                 planner = self.SIGPPlanner(cfg)
             else:
-                from sigp_torch.checkpoint import CROWD_FIELDS, load_crowd_model
+                from sigp_torch.checkpoint import load_crowd_model
 
-                crowd = {k: v for k, v in self.overrides.items() if k in CROWD_FIELDS}
-                planner = load_crowd_model(self.checkpoint, config=cfg, **crowd)
+                # the checkpoint's crowd model and the navigation settings tuned with it; what the
+                # user (--sigp) or the variant sets keeps its value
+                planner = load_crowd_model(self.checkpoint, config=cfg, **{**self.overrides, **variant})
             planner.eval()
             self._planners[key] = (planner, planner.config)
         return self._planners[key]
