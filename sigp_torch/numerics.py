@@ -102,7 +102,11 @@ def _stacked_factor(matrix: torch.Tensor, first: int) -> torch.Tensor:
     pick = ok.to(torch.uint8).argmax(-1, keepdim=True)  # the first success (argmax: the first maximum)
     index = pick.unsqueeze(-1).unsqueeze(-1).expand(list(pick.shape) + [size, size])  # shape: (..., 1, C, C)
     best = torch.gather(chol, -3, index).squeeze(-3)
-    return torch.where(ok.any(-1).unsqueeze(-1).unsqueeze(-1), best, torch.full_like(best, float("nan")))
+    best = torch.where(ok.any(-1).unsqueeze(-1).unsqueeze(-1), best, torch.full_like(best, float("nan")))
+    # in ``cholesky_ex``'s own layout (each factor column-major): the triangular solves that read
+    # it then run the same kernels as in eager mode (a row-major factor takes another path of the
+    # BLAS, which rounds differently in float32)
+    return best.mT.contiguous().mT
 
 
 def _retried_factor(matrix: torch.Tensor, chol: torch.Tensor, ok: torch.Tensor) -> torch.Tensor:

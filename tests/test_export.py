@@ -272,6 +272,22 @@ def test_traceable_cholesky_equals_eager_per_matrix():
     assert bool(torch.isnan(out[2]).all()) and bool(torch.isfinite(out[[0, 1, 3]]).all())
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_traceable_cholesky_has_the_eager_layout_so_solves_round_alike(dtype):
+    """The export path's factor is laid out like ``cholesky_ex``'s (each matrix column-major):
+    a triangular solve reads a row-major factor through another BLAS path, which rounds
+    differently in float32 on some CPUs (an AMD EPYC with MKL's AVX2 kernels: 3.6e-7 on these
+    solves, 1e-4 relative on a plan's score of ill-conditioned kernels), so values equal entry for
+    entry were not enough for the exported plan to equal the eager one."""
+    gen = torch.Generator().manual_seed(0)
+    a = torch.randn(2, 3, 9, 9, generator=gen, dtype=torch.float64)
+    mats = (a @ a.mT + 1e-3 * torch.eye(9, dtype=torch.float64)).to(dtype)
+    eager, traced = cholesky_jitter(mats), cholesky_jitter(mats, traceable=True)
+    assert torch.equal(traced, eager) and traced.stride() == eager.stride()
+    rhs = torch.randn(2, 3, 9, 4, generator=gen, dtype=torch.float64).to(dtype)
+    assert torch.equal(torch.linalg.solve_triangular(traced, rhs, upper=False),
+                       torch.linalg.solve_triangular(eager, rhs, upper=False))
+
 # ------------------------------------------------------- fresh process
 CHILD = textwrap.dedent("""
     import json, sys
