@@ -71,10 +71,11 @@ def save_navigation_settings(path: PathLike, out: Optional[PathLike] = None, not
     """Store the navigation settings tuned with the crowd model of the checkpoint ``path``
     (``InferenceConfig`` fields, e.g. ``max_collision_prob=0.3``; they replace all stored
     ones; none: clear them) in its ``meta`` and write it to ``out`` (default: ``path``).
-    ``note``: how they were chosen (kept as ``meta["navigation_note"]``). The tensors and
-    config are unchanged. Returns the written path."""
-    data = with_navigation_settings(read_checkpoint(path), note=note, **settings)
-    validate_checkpoint(data, str(path))
+    ``note``: how they were chosen (kept as ``meta["navigation_note"]``; without one a
+    stored note is removed). The tensors and config are unchanged. Returns the written path."""
+    source = str(path or "the default checkpoint")
+    data = with_navigation_settings(read_checkpoint(path), note=note, source=source, **settings)
+    validate_checkpoint(data, source)
     if out is not None:
         target = Path(out)
     else:
@@ -82,5 +83,10 @@ def save_navigation_settings(path: PathLike, out: Optional[PathLike] = None, not
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(target.name + ".tmp")
     torch.save(data, tmp)
+    try:
+        read_checkpoint(tmp)  # what is written must load (weights_only) before it replaces anything
+    except (ValueError, OSError):
+        tmp.unlink()
+        raise
     os.replace(tmp, target)
     return target

@@ -346,17 +346,21 @@ def navigation_settings(data: Dict[str, Any], source: str = "checkpoint") -> Dic
     return dict(nav)
 
 
-def with_navigation_settings(data: Dict[str, Any], note: Optional[str] = None, **settings: Any) -> Dict[str, Any]:
+def with_navigation_settings(data: Dict[str, Any], note: Optional[str] = None, source: str = "checkpoint",
+                             **settings: Any) -> Dict[str, Any]:
     """A copy of the checkpoint ``dict`` whose ``meta["navigation"]`` holds ``settings``
-    (``InferenceConfig`` fields; they replace any stored ones, all of them) and, if given,
-    ``meta["navigation_note"]`` (how they were chosen). Checked like ``navigation_settings``."""
-    meta = dict(data.get("meta") or {})
-    meta[NAVIGATION_KEY] = dict(settings)
+    (``InferenceConfig`` fields; they replace any stored ones, all of them) as the plain
+    values ``SIGPConfig.to_dict`` writes (a numpy number becomes a float, so the file stays
+    ``weights_only`` loadable), and ``meta["navigation_note"]`` = ``note`` (how they were
+    chosen; ``None`` removes a stored note, which described the old settings). Checked like
+    ``navigation_settings``; errors name ``source``."""
+    navigation_settings({"meta": {NAVIGATION_KEY: dict(settings)}}, source)
+    plain = {k: SIGPConfig.from_dict({k: v}).to_dict()[k] for k, v in settings.items()}
+    meta = {k: v for k, v in (data.get("meta") or {}).items() if k != "navigation_note"}
+    meta[NAVIGATION_KEY] = plain
     if note is not None:
         meta["navigation_note"] = str(note)
-    out = {**data, "meta": meta}
-    navigation_settings(out, "with_navigation_settings")
-    return out
+    return {**data, "meta": meta}
 
 
 def planner_from_dict(data: Dict[str, Any], planner_cls: Type[nn.Module], **config_changes: Any) -> Any:
@@ -407,7 +411,9 @@ def load_crowd_model(path: Optional[PathLike], planner_cls: Type[nn.Module], con
     override crowd fields that do not change a parameter's shape
     (e.g. ``ped_goal_noise``). Overriding ``ped_flex_scales`` keeps those
     scales (with a uniform prior over them) instead of the learned ones, and
-    ``ped_speed_offset`` that offset (``VALUE_FIELDS``).
+    ``ped_speed_offset`` that offset (``VALUE_FIELDS``); overriding
+    ``ped_intents`` replaces the learned proposer by the heuristic one of
+    those intentions.
 
     ``navigation=True`` (the default) also applies the inference settings tuned
     with this crowd model (``navigation_settings``, e.g. the contact limit that
@@ -421,10 +427,16 @@ def load_crowd_model(path: Optional[PathLike], planner_cls: Type[nn.Module], con
     base = config if config is not None else SIGPConfig()
     tuned = navigation_settings(data, str(path or "the default checkpoint")) if navigation else {}
     cfg = dataclasses.replace(base.with_part(stored.part("crowd")), **{**tuned, **config_changes})
-    planner = planner_cls(cfg, proposer=build_proposer(data["proposer"], cfg))
+    # given intentions ask for the heuristic proposer of them (as ``SIGPPlanner.replace``): a
+    # learned proposer would ignore them
+    heuristic = "ped_intents" in config_changes
+    planner = planner_cls(cfg, proposer=None if heuristic else build_proposer(data["proposer"], cfg))
     prefix = CROWD_MODULE + "."
     state = {k[len(prefix):]: v for k, v in data["state_dict"].items() if k.startswith(prefix)}
     own = planner.crowd.state_dict()
+    if heuristic:
+        state = {k: v for k, v in state.items() if not k.startswith("proposer.")}
+        state.update({k: v for k, v in own.items() if k.startswith("proposer.")})
     # given scales (with a uniform prior over them) or offset: the fresh model's values
     state.update({k: own[k] for f in config_changes for k in VALUE_FIELDS.get(f, ()) if k in own})
     bad = sorted(prefix + k for k, v in state.items() if k not in own or own[k].shape != v.shape)

@@ -406,8 +406,10 @@ class SIGPPlanner(nn.Module):
         heuristic priors, ``"default"`` or a path the learned crowd model of that
         checkpoint (``checkpoint.load_crowd_model``, with the navigation settings tuned
         with that crowd model). ``config_changes`` (``SIGPConfig`` fields) are applied
-        last. ``plan()`` then also returns ``command``: the first-step velocity limited
-        by the profile's acceleration and, for a unicycle, tracked as ``(v, omega)``."""
+        last (with a checkpoint, a field that sets a learned value, such as
+        ``ped_flex_scales``, replaces it: ``checkpoint.load_crowd_model``). ``plan()``
+        then also returns ``command``: the first-step velocity limited by the
+        profile's acceleration and, for a unicycle, tracked as ``(v, omega)``."""
         prof = load_robot_profile(profile)
         cfg = dataclasses.replace(config_for_robot(prof), **config_changes)
         if checkpoint is None:

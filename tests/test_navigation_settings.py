@@ -4,6 +4,7 @@ checkpoint's crowd model on a robot (``load_crowd_model``, ``SIGPPlanner.for_rob
 ``from_checkpoint(crowd_only=True)``, ``sigp simulate --checkpoint``, ``sigp plan``,
 ``sigp export``) applies it, and a value the user sets wins."""
 import json
+import os
 import subprocess
 import sys
 
@@ -62,12 +63,41 @@ def test_simulate_controller_takes_the_settings_unless_the_user_or_the_variant_s
     ctrl = make_controller("sigp", sigp_overrides={"ped_goal_noise": 0.7})  # no checkpoint: the heuristic's
     ctrl.reset(_info())
     assert ctrl.config.max_collision_prob == SIGPConfig().max_collision_prob
-    ctrl = make_controller("sigp-paper", checkpoint="default")
-    ctrl.reset(_info())
-    assert ctrl.config.safety_horizon == 0.0 and ctrl.config.overlap == "paper-joint"
     ctrl = make_controller("sigp", checkpoint="default", sigp_overrides={"ped_goal_noise": 0.7})
     ctrl.reset(_info())
     assert ctrl.config.ped_goal_noise == 0.7 and ctrl.config.robot_radius == 0.3
+
+
+def test_the_variant_fields_win_over_stored_settings(tmp_path):
+    """A checkpoint that stores settings the ``sigp-paper`` variant also sets: the variant's win."""
+    path = save_navigation_settings(None, tmp_path / "tuned.pt", max_collision_prob=0.25, safety_horizon=1.2,
+                                    selection="star", interaction_weight=3.0)
+    ctrl = make_controller("sigp", checkpoint=str(path))
+    ctrl.reset(_info())
+    cfg = ctrl.config
+    assert (cfg.max_collision_prob, cfg.safety_horizon, cfg.selection, cfg.interaction_weight) == (0.25, 1.2, "star", 3.0)
+    ctrl = make_controller("sigp-paper", checkpoint=str(path), sigp_overrides={"max_collision_prob": 0.05})
+    ctrl.reset(_info())
+    cfg = ctrl.config
+    assert (cfg.safety_horizon, cfg.selection, cfg.interaction_weight, cfg.overlap) == (0.0, "sampled", 1.0, "paper-joint")
+    assert cfg.max_collision_prob == 0.05
+
+
+def test_given_intentions_replace_the_learned_proposer():
+    """``ped_intents`` given with a checkpoint: the heuristic proposer of those intentions (a learned
+    proposer would ignore them), the rest of the crowd model learned, as ``SIGPPlanner.replace`` does."""
+    from sigp_torch.bases import HeuristicProposer
+
+    learned = load_crowd_model(None)
+    one = SIGPPlanner.for_robot(None, checkpoint="default", ped_intents=((1.0, 0.0),))
+    assert isinstance(one.proposer, HeuristicProposer) and not isinstance(learned.proposer, HeuristicProposer)
+    assert torch.equal(one.crowd.kernel.raw_acceleration, learned.crowd.kernel.raw_acceleration)
+    assert torch.equal(one.crowd.flex_logits, learned.crowd.flex_logits)
+    rh = torch.tensor([[0.0, -0.4], [0.0, 0.0]])
+    peds = torch.tensor([[[2.0 - 0.4 * i, 1.0] for i in range(8)]])
+    out = one.plan(rh, torch.tensor([0.0, 4.0]), peds)
+    assert out.ped_bases.tolist() and int(out.ped_bases[0]) < len(one.config.ped_flex_scales)  # K = 1 x S
+    assert one.replace(ped_goal_noise=0.2).proposer.__class__ is HeuristicProposer
 
 
 def test_the_setting_reaches_the_selection():
@@ -99,8 +129,14 @@ def test_save_navigation_settings_changes_only_the_meta(tmp_path):
     assert after["meta"]["navigation_note"] == "chosen at seeds 1-3"
     cfg = load_crowd_model(out).config
     assert (cfg.max_collision_prob, cfg.safety_horizon) == (0.25, 1.2)
-    save_navigation_settings(out)  # none: cleared, in place
+    save_navigation_settings(out)  # none: cleared, in place, and the old note with them
     assert navigation_settings(read_checkpoint(out)) == {}
+    assert "navigation_note" not in read_checkpoint(out)["meta"]
+    # a numpy number is stored as the plain float the config holds: the file still loads weights_only
+    save_navigation_settings(out, max_collision_prob=np.float64(0.2), safety_horizon=np.float32(1.5))
+    stored = read_checkpoint(out)["meta"]["navigation"]
+    assert stored == {"max_collision_prob": 0.2, "safety_horizon": 1.5}
+    assert all(type(v) is float for v in stored.values())
 
 
 @pytest.mark.parametrize("settings, needle", [
@@ -111,8 +147,10 @@ def test_save_navigation_settings_changes_only_the_meta(tmp_path):
 ])
 def test_bad_navigation_settings_are_refused_naming_the_field(tmp_path, settings, needle):
     path = save_planner(SIGPPlanner(SIGPConfig()), tmp_path / "mine.pt")
-    with pytest.raises(ValueError, match=needle):
+    with pytest.raises(ValueError, match=needle) as err:
         save_navigation_settings(path, tmp_path / "bad.pt", **settings)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+    assert not (tmp_path / "bad.pt").exists()
     data = read_checkpoint(path)
     data["meta"]["navigation"] = settings
     torch.save(data, tmp_path / "bad.pt")
@@ -128,7 +166,8 @@ def test_bad_navigation_settings_are_refused_naming_the_field(tmp_path, settings
 def test_sigp_plan_reports_the_applied_limit():
     def run(*extra):
         out = subprocess.run([sys.executable, "-m", "sigp_torch", "plan", "--json", *extra],
-                             capture_output=True, text=True, timeout=300)
+                             capture_output=True, text=True, timeout=300,
+                             env={**os.environ, "OMP_NUM_THREADS": "1"})  # one core per test worker
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout)["config"]
 

@@ -257,9 +257,10 @@ class SIGPController:
     taken from the scenario, then ``overrides``, then the variant's changes
     (``dataclasses.replace``). With ``checkpoint`` (a path, or ``"default"``
     for the shipped one), ``sigp`` and ``sigp-paper`` take the checkpoint's
-    learned crowd model (``SIGPPlanner.from_checkpoint(path, crowd_only=True)``:
-    pedestrian kernel, flexibility scales, intention proposer) on that robot
-    side; ``overrides`` of crowd fields still apply. ``predict-then-act`` keeps
+    learned crowd model (``checkpoint.load_crowd_model``: pedestrian kernel,
+    flexibility scales, intention proposer) and the navigation settings tuned
+    with it on that robot side; every field of ``overrides`` and of the variant
+    keeps its value over both. ``predict-then-act`` keeps
     its single constant-velocity basis per person (the decoupled baseline).
     """
 
