@@ -21,11 +21,14 @@ from typing import Sequence
 
 import numpy as np
 
+from ..data.bags import resample_tracks
+from ..data.recordings import FRAME_STEP, NOMINAL_DT
+
 __all__ = ["PERIOD", "FRAME_STEP", "episode_tracks", "write_episode_tracks", "tracks_file_name"]
 
-#: Time between two rows of a track (s) and the frame-number step per row, as in ETH/UCY.
-PERIOD = 0.4
-FRAME_STEP = 10
+#: Time between two rows of a track (s), as in ETH/UCY (the recordings' nominal step; the
+#: frame number steps by ``FRAME_STEP`` per row).
+PERIOD = NOMINAL_DT
 
 
 def _runs(present: np.ndarray) -> Sequence[tuple[int, int]]:
@@ -52,28 +55,35 @@ def episode_tracks(humans_pos: np.ndarray, humans_present: np.ndarray, dt: float
         humans_pos: ``(S + 1, n, 2)`` positions at the states (state ``k`` at ``k * dt``).
         humans_present: ``(S + 1, n)`` bool, True where the person is in the scene.
         dt: the simulation step (s); period: the resampling step (s).
+
+    Each unbroken presence is one track of ``data.bags.resample_tracks`` (the
+    resampler of recorded bags: linear between states, never across a gap, never
+    extrapolated), then numbered in order of first frame, then simulation index.
     """
     if not (dt > 0 and period > 0):
         raise ValueError(f"episode_tracks: dt and period must be > 0, got {dt} and {period}")
     pos = np.asarray(humans_pos, dtype=np.float64)
     present = np.asarray(humans_present, dtype=bool)
-    pieces = []
+    times, runs, points, person = [], [], [], []  # per presence: state times (ns), run id, positions; its person
     for i in range(pos.shape[1]):
         for first, last in _runs(present[:, i]):
-            t = np.arange(first, last + 1) * dt
-            ks = np.arange(int(np.ceil(t[0] / period - 1e-9)), int(np.floor(t[-1] / period + 1e-9)) + 1)
-            if ks.size == 0:
-                continue
-            grid = ks * period
-            x = np.interp(grid, t, pos[first:last + 1, i, 0])
-            y = np.interp(grid, t, pos[first:last + 1, i, 1])
-            pieces.append((int(ks[0]), i, ks, x, y))
-    rows = []
-    for ped, (_, _, ks, x, y) in enumerate(sorted(pieces, key=lambda p: (p[0], p[1])), start=1):
-        rows.append(np.stack((ks * FRAME_STEP, np.full(ks.shape, ped), x, y), -1))
-    if not rows:
+            k = np.arange(first, last + 1)
+            times.append(np.round(k * dt * 1e9).astype(np.int64))
+            runs.append(np.full(k.size, len(person)))
+            points.append(pos[first:last + 1, i])
+            person.append(i)
+    if not person:
         return np.zeros((0, 4))
-    out = np.concatenate(rows)
+    try:
+        frames, ids, xy = resample_tracks(np.concatenate(times), np.concatenate(runs), np.concatenate(points),
+                                          dt=period, max_gap=1.5 * dt, frame_step=FRAME_STEP, what="episode")
+    except ValueError:  # no presence covers a grid time (the run ids make every time stamp unique)
+        return np.zeros((0, 4))
+    seen, first_row = np.unique(ids, return_index=True)  # rows are sorted by frame: a run's first row is its first frame
+    rank = np.lexsort((np.asarray(person)[seen], frames[first_row]))
+    new_id = np.empty(len(person), dtype=np.int64)
+    new_id[seen[rank]] = np.arange(1, seen.size + 1)
+    out = np.column_stack((frames, new_id[ids], xy)).astype(np.float64)
     return out[np.lexsort((out[:, 1], out[:, 0]))]
 
 
