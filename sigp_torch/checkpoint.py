@@ -11,11 +11,8 @@ intention proposer) and puts it on a planner whose robot side is the caller's
 (the checkpoints are fitted with pedestrians in the robot's role, whose robot
 side does not describe a robot).
 """
-import os
 from pathlib import Path
 from typing import Any, Dict, Optional
-
-import torch
 
 from . import checkpoint_format as _fmt
 from .checkpoint_format import (CROWD_FIELDS, DEFAULT_NAME, FORMAT, LEGACY_CONFIG_VALUES, MAGNITUDE_LIMIT,
@@ -73,20 +70,7 @@ def save_navigation_settings(path: PathLike, out: Optional[PathLike] = None, not
     ones; none: clear them) in its ``meta`` and write it to ``out`` (default: ``path``).
     ``note``: how they were chosen (kept as ``meta["navigation_note"]``; without one a
     stored note is removed). The tensors and config are unchanged. Returns the written path."""
-    source = str(path or "the default checkpoint")
-    data = with_navigation_settings(read_checkpoint(path), note=note, source=source, **settings)
-    validate_checkpoint(data, source)
-    if out is not None:
-        target = Path(out)
-    else:
-        target = default_checkpoint_path() if path is None or str(path) == "default" else Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + ".tmp")
-    torch.save(data, tmp)
-    try:
-        read_checkpoint(tmp)  # what is written must load (weights_only) before it replaces anything
-    except (ValueError, OSError):
-        tmp.unlink()
-        raise
-    os.replace(tmp, target)
-    return target
+    data = with_navigation_settings(read_checkpoint(path), note=note, source=str(path or "the default checkpoint"),
+                                    **settings)
+    # what is written must load (weights_only, validated) before it replaces anything
+    return _fmt.write_checkpoint(data, out if out is not None else _fmt.checkpoint_path(path), check=read_checkpoint)

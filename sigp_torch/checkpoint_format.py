@@ -134,13 +134,30 @@ def planner_to_dict(planner: nn.Module, meta: Optional[Dict[str, Any]] = None) -
 
 def save_planner(planner: nn.Module, path: PathLike, meta: Optional[Dict[str, Any]] = None) -> Path:
     """Write ``planner`` to ``path`` (folders created); returns the path."""
+    return write_checkpoint(planner_to_dict(planner, meta), path)
+
+
+def write_checkpoint(data: Dict[str, Any], path: PathLike, check=None) -> Path:
+    """Write the checkpoint ``dict`` to ``path`` (folders created) through a temporary file that
+    replaces ``path`` only when complete; ``check(tmp)``, if given, reads the temporary file
+    first, and what it raises leaves ``path`` untouched. Returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = planner_to_dict(planner, meta)
     tmp = path.with_name(path.name + ".tmp")
     torch.save(data, tmp)
+    if check is not None:
+        try:
+            check(tmp)
+        except BaseException:
+            tmp.unlink()
+            raise
     os.replace(tmp, path)
     return path
+
+
+def checkpoint_path(path: Optional[PathLike]) -> Path:
+    """The file of ``path``: ``None`` or ``"default"`` the shipped default (``default_checkpoint_path``)."""
+    return default_checkpoint_path() if path is None or str(path) == "default" else Path(path)
 
 
 def _archive_kind(path: Path) -> Optional[str]:
@@ -177,7 +194,7 @@ def read_checkpoint(path: Optional[PathLike], planner_cls: Type[nn.Module]) -> D
     """The checkpoint ``dict`` (``weights_only=True``), validated (``validate_checkpoint``);
     ``None`` or ``"default"``: the shipped default. Every problem is a ``ValueError`` naming the
     file and what is wrong (``FileNotFoundError`` for a missing file)."""
-    p = default_checkpoint_path() if path is None or str(path) == "default" else Path(path)
+    p = checkpoint_path(path)
     if not p.is_file():
         raise FileNotFoundError(f"checkpoint {p}: no such file")
     kind = _archive_kind(p)
@@ -329,33 +346,34 @@ def value_keys(changes: Any) -> set:
 
 def navigation_settings(data: Dict[str, Any], source: str = "checkpoint") -> Dict[str, Any]:
     """The navigation settings stored with a checkpoint's crowd model (``meta["navigation"]``:
-    ``InferenceConfig`` fields and values, e.g. ``{"max_collision_prob": 0.3}``; ``{}`` if none).
-    Each field must be one of ``NAVIGATION_FIELDS`` with a value ``SIGPConfig`` accepts; else a
-    ``ValueError`` naming ``source`` and the field."""
+    ``InferenceConfig`` fields and values, e.g. ``{"max_collision_prob": 0.3}``; ``{}`` if none),
+    each value as ``SIGPConfig`` holds it (a numpy number as a float). Each field must be one of
+    ``NAVIGATION_FIELDS`` with a value ``SIGPConfig`` accepts; else a ``ValueError`` naming
+    ``source`` and the field."""
     nav = (data.get("meta") or {}).get(NAVIGATION_KEY, {})
     if not isinstance(nav, dict):
         raise ValueError(f"{source}: meta[{NAVIGATION_KEY!r}] must be a mapping of config fields")
+    out = {}
     for key, value in nav.items():
         if key not in NAVIGATION_FIELDS:
             raise ValueError(f"{source}: meta[{NAVIGATION_KEY!r}] sets {key!r}, which is not an inference "
                              f"setting (allowed: {', '.join(NAVIGATION_FIELDS)})")
         try:
-            SIGPConfig.from_dict({key: value})
+            out[key] = getattr(SIGPConfig.from_dict({key: value}), key)
         except (ValueError, TypeError) as err:
             raise ValueError(f"{source}: meta[{NAVIGATION_KEY!r}][{key!r}] = {value!r}: {err}") from None
-    return dict(nav)
+    return out
 
 
 def with_navigation_settings(data: Dict[str, Any], note: Optional[str] = None, source: str = "checkpoint",
                              **settings: Any) -> Dict[str, Any]:
     """A copy of the checkpoint ``dict`` whose ``meta["navigation"]`` holds ``settings``
-    (``InferenceConfig`` fields; they replace any stored ones, all of them) as the plain
-    values ``SIGPConfig.to_dict`` writes (a numpy number becomes a float, so the file stays
-    ``weights_only`` loadable), and ``meta["navigation_note"]`` = ``note`` (how they were
-    chosen; ``None`` removes a stored note, which described the old settings). Checked like
-    ``navigation_settings``; errors name ``source``."""
-    navigation_settings({"meta": {NAVIGATION_KEY: dict(settings)}}, source)
-    plain = {k: SIGPConfig.from_dict({k: v}).to_dict()[k] for k, v in settings.items()}
+    (``InferenceConfig`` fields; they replace any stored ones, all of them) as the values
+    ``SIGPConfig`` holds (``navigation_settings``: a numpy number becomes a float, so the file
+    stays ``weights_only`` loadable), and ``meta["navigation_note"]`` = ``note`` (how they were
+    chosen; ``None`` removes a stored note, which described the old settings). Errors name
+    ``source``."""
+    plain = navigation_settings({"meta": {NAVIGATION_KEY: dict(settings)}}, source)
     meta = {k: v for k, v in (data.get("meta") or {}).items() if k != "navigation_note"}
     meta[NAVIGATION_KEY] = plain
     if note is not None:
