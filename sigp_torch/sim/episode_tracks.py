@@ -79,7 +79,8 @@ def episode_tracks(humans_pos: np.ndarray, humans_present: np.ndarray, dt: float
                                           dt=period, max_gap=1.5 * dt, frame_step=FRAME_STEP, what="episode")
     except ValueError:  # no presence covers a grid time (the run ids make every time stamp unique)
         return np.zeros((0, 4))
-    seen, first_row = np.unique(ids, return_index=True)  # rows are sorted by frame: a run's first row is its first frame
+    # rows are sorted by frame, so a run's first row is its first frame
+    seen, first_row = np.unique(ids, return_index=True)
     rank = np.lexsort((np.asarray(person)[seen], frames[first_row]))
     new_id = np.empty(len(person), dtype=np.int64)
     new_id[seen[rank]] = np.arange(1, seen.size + 1)
