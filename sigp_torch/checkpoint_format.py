@@ -23,7 +23,7 @@ import dataclasses
 import os
 import zipfile
 from pathlib import Path
-from typing import Any, Dict, Optional, Tuple, Type, Union
+from typing import Any, Dict, List, Optional, Tuple, Type, Union
 
 import torch
 from torch import nn
@@ -32,7 +32,7 @@ from .bases import HeuristicProposer
 from .config import CrowdModelConfig, InferenceConfig, SIGPConfig
 from .crowd_model import CROWD_MODULE, upgrade_state_keys
 from .proposer import LearnedProposer
-from .resources import bundled_file
+from .resources import bundled, bundled_file
 
 FORMAT = "sigp-torch/planner"
 VERSION = 2  # 2: the crowd model is the ``crowd.*`` sub-module (version 1 keys are renamed on load)
@@ -155,9 +155,26 @@ def write_checkpoint(data: Dict[str, Any], path: PathLike, check=None) -> Path:
     return path
 
 
+def shipped_checkpoint_names() -> List[str]:
+    """The names of the shipped checkpoints (``checkpoints/<name>.pt``), sorted; ``[]``
+    when this installation has none."""
+    try:
+        folder = bundled("checkpoints")
+    except FileNotFoundError:
+        return []
+    return sorted(p.stem for p in folder.glob("*.pt"))
+
+
 def checkpoint_path(path: Optional[PathLike]) -> Path:
-    """The file of ``path``: ``None`` or ``"default"`` the shipped default (``default_checkpoint_path``)."""
-    return default_checkpoint_path() if path is None or str(path) == "default" else Path(path)
+    """The file of ``path``: ``None`` or ``"default"`` the shipped default (``default_checkpoint_path``);
+    a bare name that is no file here but a shipped checkpoint's (``shipped_checkpoint_names``,
+    e.g. ``"zara1"``) that checkpoint; else ``path`` itself."""
+    if path is None or str(path) == "default":
+        return default_checkpoint_path()
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and len(p.parts) == 1 and p.name in shipped_checkpoint_names():
+        return bundled("checkpoints") / f"{p.name}.pt"
+    return p
 
 
 def _archive_kind(path: Path) -> Optional[str]:
@@ -196,7 +213,9 @@ def read_checkpoint(path: Optional[PathLike], planner_cls: Type[nn.Module]) -> D
     file and what is wrong (``FileNotFoundError`` for a missing file)."""
     p = checkpoint_path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"checkpoint {p}: no such file")
+        names = shipped_checkpoint_names()
+        hint = f" (the shipped ones, by name: {', '.join(names)})" if names else ""
+        raise FileNotFoundError(f"checkpoint {p}: no such file{hint}")
     kind = _archive_kind(p)
     if kind in ("torchscript", "export"):  # torch.load would hand a TorchScript archive to torch.jit.load
         raise ValueError(f"checkpoint {p}: {_describe(kind)}")

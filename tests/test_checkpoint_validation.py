@@ -1,12 +1,14 @@
 """Checkpoint loading validates everything before building: values, shapes, sizes, types, files."""
 import copy
 import os
+from pathlib import Path
 
 import pytest
 import torch
 
 from sigp_torch import SIGPPlanner
 from sigp_torch.checkpoint import load_crowd_model, load_planner, read_checkpoint, save_planner
+from sigp_torch.checkpoint_format import checkpoint_path, shipped_checkpoint_names
 from sigp_torch.export import export_torchscript
 from sigp_torch.learn import LearnedProposer
 
@@ -126,3 +128,23 @@ def test_round_trip_of_a_valid_checkpoint(tmp_path):
     again = load_planner(p)
     for (k, a), (_, b) in zip(planner.state_dict().items(), again.state_dict().items()):
         assert torch.equal(a, b), k
+
+
+def test_shipped_checkpoints_load_by_name_and_a_file_here_wins(tmp_path, monkeypatch):
+    folder = Path(__file__).resolve().parents[1] / "checkpoints"
+    names = shipped_checkpoint_names()
+    assert names == sorted(p.stem for p in folder.glob("*.pt")) and "sim_crowdnav_pp" in names
+    assert checkpoint_path("sim_crowdnav_pp").resolve() == (folder / "sim_crowdnav_pp.pt").resolve()
+    assert checkpoint_path("zara1").resolve() == (folder / "zara1.pt").resolve()
+    monkeypatch.chdir(tmp_path)
+    planner = load_planner("zara1")
+    ref = load_planner(folder / "zara1.pt")
+    assert all(torch.equal(a, b) for a, b in zip(planner.state_dict().values(), ref.state_dict().values()))
+    (tmp_path / "zara1").write_bytes(b"mine")  # a file of that name here is the user's
+    assert checkpoint_path("zara1") == Path("zara1")
+    with pytest.raises(ValueError, match="zara1"):
+        read_checkpoint("zara1")
+    for other in ("zara1.pt", "sub/zara1", "nosuch"):  # not bare names of shipped ones: as given
+        assert checkpoint_path(other) == Path(other)
+    with pytest.raises(FileNotFoundError, match="no such file .*the shipped ones, by name: .*sim_crowdnav_pp"):
+        read_checkpoint("nosuch")

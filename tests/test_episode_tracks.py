@@ -6,7 +6,7 @@ import pytest
 
 from sigp_torch.cli import main
 from sigp_torch.data import load_recording
-from sigp_torch.sim.episode_tracks import episode_tracks, write_episode_tracks
+from sigp_torch.sim.episode_tracks import episode_tracks, tracks_file_name, write_episode_tracks
 from sigp_torch.sim.harness import run_benchmark
 from sigp_torch.sim.scenarios import load_scenario
 
@@ -52,6 +52,12 @@ def episodes():
     return run_benchmark(scn, ["sigp"], 2, seed=7)
 
 
+def test_file_names_carry_the_run_as_a_safe_name():
+    assert tracks_file_name("sigp", 3) == "sigp_3.txt"
+    assert tracks_file_name("sigp", 3, "crowdnav_pp_seed7") == "crowdnav_pp_seed7_sigp_3.txt"
+    assert tracks_file_name("orca", 0, "my scene/v2_seed1") == "my_scene_v2_seed1_orca_0.txt"
+
+
 def test_written_files_load_and_match_the_simulated_states(episodes, tmp_path):
     paths = write_episode_tracks(episodes, tmp_path)
     assert [p.name for p in paths] == ["sigp_0.txt", "sigp_1.txt"]
@@ -80,3 +86,40 @@ def test_cli_tracks_into_a_file_is_a_one_line_error(tmp_path, capsys):
                  "--tracks", str(f), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--tracks" in err[0]
+
+
+@pytest.mark.filterwarnings("ignore")
+def test_a_crowd_model_trained_on_simulated_tracks_navigates(tmp_path, capsys):
+    """configs/train/sim_crowdnav_pp.yaml's workflow in miniature: tracks from the
+    simulator, a tiny fit on them alone (every 5th episode held out for
+    validation), the checkpoint listing those files and driving ``sigp simulate``."""
+    import torch
+    from training.cli import main as train_main
+
+    from sigp_torch.resources import bundled
+
+    tracks = tmp_path / "tracks"
+    assert main(["simulate", "--scenario", "crowdnav_pp", "--planner", "sigp", "--episodes", "5", "--seed", "3",
+                 "--max-steps", "60", "--set", "num_humans=6", "--tracks", str(tracks / "cnpp3000"),
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    export = tmp_path / "sim.pt"
+    cfg = bundled("configs", "train")
+    train_main(args=["fit", "--config", str(cfg / "tiny.yaml"), "--config", str(cfg / "sim_crowdnav_pp.yaml"),
+                     f"--data.data_dirs_root={tracks}", "--data.max_train_windows=24", "--data.max_val_windows=8",
+                     f"--trainer.default_root_dir={tmp_path}", f"--trainer.logger.init_args.save_dir={tmp_path}",
+                     f"--model.export_path={export}", "--trainer.enable_progress_bar=false"])
+    meta = torch.load(export, map_location="cpu", weights_only=True)["meta"]
+    names = [f.rsplit("/", 1)[-1] for f in meta["train_files"]], [f.rsplit("/", 1)[-1] for f in meta["val_files"]]
+    assert names == ([f"crowdnav_pp_seed3_sigp_{i}.txt" for i in range(4)], ["crowdnav_pp_seed3_sigp_4.txt"])
+    assert meta["split"] in (None, "None") and meta["data_dirs"] == ["cnpp3000"]
+    # tracks of another run are held out (no warning), the training run's are not
+    other = tmp_path / "other"
+    assert main(["simulate", "--scenario", "crowdnav_pp", "--planner", "sigp", "--episodes", "1", "--seed", "9",
+                 "--max-steps", "40", "--set", "num_humans=6", "--checkpoint", str(export), "--tracks", str(other),
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    for data, warned in ((other, False), (tracks / "cnpp3000", True)):
+        assert main(["evaluate", "--checkpoint", str(export), "--data", str(data), "--no-progress",
+                     "--no-baselines"]) == 0
+        assert ("not held out" in capsys.readouterr().err) == warned

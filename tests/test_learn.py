@@ -374,7 +374,7 @@ def test_not_a_checkpoint(tmp_path):
         read_checkpoint(p)
 
 
-SHIPPED = ["default", "eth_ucy_all", "eth", "hotel", "univ", "zara1", "zara2"]
+SHIPPED = ["default", "eth_ucy_all", "eth", "hotel", "univ", "zara1", "zara2", "sim_crowdnav_pp"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -384,7 +384,11 @@ def test_shipped_checkpoints_load(name):
         pytest.skip(f"{path} not trained yet")
     assert path.stat().st_size < 1_000_000
     data = torch.load(path, map_location="cpu", weights_only=True)
-    assert data["meta"]["split"] == ("all" if name in ("default", "eth_ucy_all") else name)
+    if name == "sim_crowdnav_pp":  # simulated people only (configs/train/sim_crowdnav_pp.yaml), no ETH/UCY
+        assert data["meta"]["split"] in (None, "None") and data["meta"]["data_dirs"] == ["cnpp3000"]
+        assert all(f.startswith("cnpp_tracks/cnpp3000/") for f in data["meta"]["train_files"])
+    else:
+        assert data["meta"]["split"] == ("all" if name in ("default", "eth_ucy_all") else name)
     if name == "default":  # every dataset whose terms allow it, listed; never SDD (CC BY-NC-SA)
         assert data["meta"]["data_dirs"] == ["gc", "hermes", "citr", "pets2009"]
         files = data["meta"]["train_files"] + data["meta"]["val_files"]

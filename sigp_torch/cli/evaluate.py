@@ -17,7 +17,8 @@ def add_parsers(subparsers) -> None:
                     "is predicted; its nearest complete neighbour plays the ego (robot) with its own goal.",
     )
     p.add_argument("--checkpoint", default=None,
-                   help="planner checkpoint (default: the shipped default; 'none': the heuristic crowd model "
+                   help="planner checkpoint: a path or a shipped name (default: the shipped default; 'none': "
+                        "the heuristic crowd model "
                         "of the navigation defaults, what sigp simulate uses without --checkpoint)")
     p.add_argument("--data", default=None, metavar="DIR", help="folder (or file) of frame/ped/x/y recordings")
     p.add_argument("--split", default=None, metavar="SCENE",

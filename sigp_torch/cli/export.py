@@ -12,7 +12,8 @@ def add_parsers(subparsers) -> None:
     parser = subparsers.add_parser("export", help="export the planner as TorchScript (or torch.export) for deployment",
                                    description=export.__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", default="default",
-                        help="crowd model: a checkpoint file, 'default' (the shipped one, the default) or 'none' "
+                        help="crowd model: a checkpoint file, a shipped name ('default', the default; "
+                             "'sim_crowdnav_pp', ...) or 'none' "
                              "(heuristic priors)")
     parser.add_argument("--robot", default=None, metavar="PROFILE",
                         help="robot profile: a shipped name (configs/robots: default, differential_drive, "

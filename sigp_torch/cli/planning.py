@@ -78,8 +78,8 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--overlap", choices=OVERLAP_MODES)
     p.add_argument("--selection", choices=SELECTION_MODES)
     p.add_argument("--pointwise-method", dest="pointwise_method", choices=POINTWISE_METHODS)
-    p.add_argument("--checkpoint", help="learned crowd model from a checkpoint (.pt, or 'default' for the "
-                   "shipped one) on the default robot side; default: heuristic priors")
+    p.add_argument("--checkpoint", help="learned crowd model from a checkpoint (.pt, or a shipped name: 'default', "
+                   "'sim_crowdnav_pp', ...) on the default robot side; default: heuristic priors")
     p.add_argument("--sigp", action="append", default=[], metavar="KEY=VALUE", help=SIGP_HELP)
     p.set_defaults(func=cmd_plan)
 

@@ -68,7 +68,8 @@ def _add_run_args(p: argparse.ArgumentParser, *, demo: bool) -> None:
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
                    help="machine-readable results (stdout when no PATH is given)")
     p.add_argument("--checkpoint", default=None,
-                   help="learned crowd model for sigp/sigp-paper: a checkpoint path or 'default' (the shipped one); "
+                   help="learned crowd model for sigp/sigp-paper: a checkpoint path or a shipped name ('default', "
+                        "'sim_crowdnav_pp', the folds 'eth' ... 'zara2'); "
                         "default: heuristic priors")
     p.add_argument("--sigp", action="append", metavar="KEY=VALUE",
                    help="SIGPConfig override (YAML value), repeatable, e.g. --sigp num_samples=500")
@@ -102,8 +103,8 @@ def add_parsers(subparsers) -> None:
                      "people, goal, the chosen GP mean and 1-sigma tube per step; --json's episodes name them")
     sim.add_argument("--tracks", default=None, metavar="DIR",
                      help="the simulated people's true tracks, one 'frame ped x y' file per episode, "
-                     "DIR/<planner>_<index>.txt, resampled at 0.4 s like ETH/UCY (for sigp evaluate --data DIR "
-                     "or training)")
+                     "DIR/<scenario>_seed<seed>_<planner>_<index>.txt, resampled at 0.4 s like ETH/UCY (for "
+                     "sigp evaluate --data DIR or training)")
     sim.add_argument("--animate", nargs="?", const="", default=None, metavar="DIR",
                      help="a GIF (and MP4 with ffmpeg) of each plotted episode (--plot-episodes per planner), "
                      "one frame per state (steps + 1), into DIR/<planner>_<index>.gif (default DIR: --plot's)")
@@ -248,7 +249,7 @@ def _run(
     if tracks_dir is not None:
         from ..sim.episode_tracks import write_episode_tracks
 
-        track_paths = write_episode_tracks(results, tracks_dir)
+        track_paths = write_episode_tracks(results, tracks_dir, run=f"{scenario.name}_seed{seed}")
     payload = None
     if json_path is not None:
         payload = results_json(scenario, results, summary, seed=seed, visible=visible, elapsed=elapsed)

@@ -88,14 +88,23 @@ def episode_tracks(humans_pos: np.ndarray, humans_present: np.ndarray, dt: float
     return out[np.lexsort((out[:, 1], out[:, 0]))]
 
 
-def tracks_file_name(planner: str, index: int) -> str:
-    """``<planner>_<index>.txt``."""
-    return f"{planner}_{index}.txt"
+def tracks_file_name(planner: str, index: int, run: str | None = None) -> str:
+    """``<run>_<planner>_<index>.txt`` (``<planner>_<index>.txt`` without ``run``).
+
+    ``run`` names the run (``sigp simulate``: ``<scenario>_seed<seed>``), so that
+    the files of two runs never share a name: a checkpoint's training files and
+    the data it is evaluated on are told apart by name (``data.provenance``). Characters
+    other than letters, digits, ``.``, ``_`` and ``-`` in ``run`` become ``_``."""
+    if not run:
+        return f"{planner}_{index}.txt"
+    safe = "".join(c if c.isascii() and (c.isalnum() or c in "._-") else "_" for c in run)
+    return f"{safe}_{planner}_{index}.txt"
 
 
-def write_episode_tracks(results: dict[str, list], out_dir: Path | str, period: float = PERIOD) -> list[Path]:
-    """One tracks file per episode (``tracks_file_name``) in ``out_dir``; an episode
-    with no one in it is skipped. Returns the paths written."""
+def write_episode_tracks(results: dict[str, list], out_dir: Path | str, period: float = PERIOD,
+                         run: str | None = None) -> list[Path]:
+    """One tracks file per episode (``tracks_file_name`` with ``run``) in ``out_dir``;
+    an episode with no one in it is skipped. Returns the paths written."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -104,7 +113,7 @@ def write_episode_tracks(results: dict[str, list], out_dir: Path | str, period: 
             rows = episode_tracks(r.humans_pos, r.humans_present, float(r.dt), period)
             if rows.shape[0] == 0:
                 continue
-            path = out / tracks_file_name(planner, r.index)
+            path = out / tracks_file_name(planner, r.index, run)
             with open(path, "w", encoding="utf-8") as f:
                 for frame, ped, x, y in rows:
                     f.write(f"{int(frame)}\t{int(ped)}\t{x:.3f}\t{y:.3f}\n")
