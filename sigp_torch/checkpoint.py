@@ -31,7 +31,8 @@ __all__ = ["CROWD_FIELDS", "DEFAULT_NAME", "FORMAT", "LEGACY_CONFIG_VALUES", "MA
 
 def read_checkpoint(path: Optional[PathLike] = None) -> Dict[str, Any]:
     """The checkpoint ``dict`` (``weights_only=True``), checked against ``SIGPPlanner``
-    (``checkpoint_format.read_checkpoint``); ``None`` or ``"default"``: the shipped default."""
+    (``checkpoint_format.read_checkpoint``); ``None`` or ``"default"``: the shipped default; a
+    shipped checkpoint's name (``"zara1"``): that one."""
     return _fmt.read_checkpoint(path, SIGPPlanner)
 
 
@@ -69,7 +70,12 @@ def save_navigation_settings(path: PathLike, out: Optional[PathLike] = None, not
     (``InferenceConfig`` fields, e.g. ``max_collision_prob=0.3``; they replace all stored
     ones; none: clear them) in its ``meta`` and write it to ``out`` (default: ``path``).
     ``note``: how they were chosen (kept as ``meta["navigation_note"]``; without one a
-    stored note is removed). The tensors and config are unchanged. Returns the written path."""
+    stored note is removed). The tensors and config are unchanged. Returns the written path.
+    A shipped checkpoint given by name (``"zara1"``) needs ``out``: the shipped files are
+    rewritten only when named by their path (or ``None`` / ``"default"``, the default)."""
+    if out is None and _fmt.shipped_name(path) is not None:
+        raise ValueError(f"save_navigation_settings: {str(path)!r} is a shipped checkpoint's name; pass out=... "
+                         "to write a copy")
     data = with_navigation_settings(read_checkpoint(path), note=note, source=str(path or "the default checkpoint"),
                                     **settings)
     # what is written must load (weights_only, validated) before it replaces anything

@@ -165,16 +165,30 @@ def shipped_checkpoint_names() -> List[str]:
     return sorted(p.stem for p in folder.glob("*.pt"))
 
 
+def shipped_name(path: Optional[PathLike]) -> Optional[str]:
+    """The shipped checkpoint ``path`` names, if it is a bare name (no folder part, not even
+    ``./``) of one (``shipped_checkpoint_names``) and no file of that name is in the working
+    directory; else ``None``. ``None`` and ``"default"`` are not names here (``checkpoint_path``)."""
+    if path is None:
+        return None
+    text = str(path)
+    seps = {"/", "\\", os.sep} | ({os.altsep} if os.altsep else set())
+    if text == "default" or any(c in text for c in seps) or Path(text).is_file():
+        return None
+    return text if text in shipped_checkpoint_names() else None
+
+
 def checkpoint_path(path: Optional[PathLike]) -> Path:
-    """The file of ``path``: ``None`` or ``"default"`` the shipped default (``default_checkpoint_path``);
-    a bare name that is no file here but a shipped checkpoint's (``shipped_checkpoint_names``,
-    e.g. ``"zara1"``) that checkpoint; else ``path`` itself."""
+    """The file of ``path``: ``None`` or ``"default"`` the shipped default (``default_checkpoint_path``:
+    ``$SIGP_DEFAULT_CHECKPOINT`` if set), whatever is in the working directory; a shipped
+    checkpoint's bare name (``shipped_name``, e.g. ``"zara1"``) that checkpoint, unless a file of
+    that name is in the working directory; else ``path`` itself."""
     if path is None or str(path) == "default":
         return default_checkpoint_path()
-    p = Path(path)
-    if not p.exists() and p.suffix == "" and len(p.parts) == 1 and p.name in shipped_checkpoint_names():
-        return bundled("checkpoints") / f"{p.name}.pt"
-    return p
+    name = shipped_name(path)
+    if name is not None:
+        return bundled("checkpoints") / f"{name}.pt"
+    return Path(path)
 
 
 def _archive_kind(path: Path) -> Optional[str]:
@@ -209,7 +223,8 @@ def _describe(kind: Optional[str]) -> str:
 
 def read_checkpoint(path: Optional[PathLike], planner_cls: Type[nn.Module]) -> Dict[str, Any]:
     """The checkpoint ``dict`` (``weights_only=True``), validated (``validate_checkpoint``);
-    ``None`` or ``"default"``: the shipped default. Every problem is a ``ValueError`` naming the
+    ``None`` or ``"default"``: the shipped default; a shipped checkpoint's name: that one
+    (``checkpoint_path``). Every problem is a ``ValueError`` naming the
     file and what is wrong (``FileNotFoundError`` for a missing file)."""
     p = checkpoint_path(path)
     if not p.is_file():

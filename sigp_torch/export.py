@@ -402,7 +402,7 @@ from .parity import parity, parity_scene  # noqa: E402,F401  (sigp export --pari
 def load_planner_for_export(checkpoint: Optional[str] = "default", robot: Optional[str] = None):
     """The planner a robot runs: ``SIGPPlanner.for_robot(robot, checkpoint)``, the
     robot profile ``robot`` (``None``: the default robot) with the crowd model of
-    ``checkpoint`` (``"default"``: the shipped one; ``"none"``/``None``: the
+    ``checkpoint`` (a path or a shipped name, ``"default"`` the default one; ``"none"``/``None``: the
     heuristic priors). A checkpoint's own robot side (fitted with a pedestrian as
     the robot) is never exported."""
     from .planner import SIGPPlanner

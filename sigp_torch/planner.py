@@ -403,7 +403,8 @@ class SIGPPlanner(nn.Module):
         """The planner for one robot: its profile's robot side (``robots.RobotProfile``,
         a shipped name such as ``"default"`` or ``"differential_drive"``, or a YAML
         path; ``None``: ``"default"``) and a crowd model: ``checkpoint=None`` the
-        heuristic priors, ``"default"`` or a path the learned crowd model of that
+        heuristic priors, a path or a shipped checkpoint's name (``"default"``,
+        ``"sim_crowdnav_pp"``, ...) the learned crowd model of that
         checkpoint (``checkpoint.load_crowd_model``, with the navigation settings tuned
         with that crowd model). ``config_changes`` (``SIGPConfig`` fields) are applied
         last (with a checkpoint, a field that sets a learned value, such as

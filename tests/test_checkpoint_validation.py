@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from sigp_torch import SIGPPlanner
-from sigp_torch.checkpoint import load_crowd_model, load_planner, read_checkpoint, save_planner
-from sigp_torch.checkpoint_format import checkpoint_path, shipped_checkpoint_names
+from sigp_torch.checkpoint import (load_crowd_model, load_planner, read_checkpoint, save_navigation_settings,
+                                   save_planner)
+from sigp_torch.checkpoint_format import checkpoint_path, navigation_settings, shipped_checkpoint_names
 from sigp_torch.export import export_torchscript
 from sigp_torch.learn import LearnedProposer
 
@@ -130,21 +131,33 @@ def test_round_trip_of_a_valid_checkpoint(tmp_path):
         assert torch.equal(a, b), k
 
 
+SHIPPED = ["default", "eth", "eth_ucy_all", "hotel", "sim_crowdnav_pp", "univ", "zara1", "zara2"]
+
+
 def test_shipped_checkpoints_load_by_name_and_a_file_here_wins(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     folder = Path(__file__).resolve().parents[1] / "checkpoints"
-    names = shipped_checkpoint_names()
-    assert names == sorted(p.stem for p in folder.glob("*.pt")) and "sim_crowdnav_pp" in names
+    assert shipped_checkpoint_names() == SHIPPED
     assert checkpoint_path("sim_crowdnav_pp").resolve() == (folder / "sim_crowdnav_pp.pt").resolve()
     assert checkpoint_path("zara1").resolve() == (folder / "zara1.pt").resolve()
-    monkeypatch.chdir(tmp_path)
     planner = load_planner("zara1")
     ref = load_planner(folder / "zara1.pt")
     assert all(torch.equal(a, b) for a, b in zip(planner.state_dict().values(), ref.state_dict().values()))
+    assert navigation_settings(read_checkpoint("sim_crowdnav_pp")) == {"max_collision_prob": 0.1}  # (README)
+    (tmp_path / "univ").mkdir()  # a folder of that name (a dataset's) is not a checkpoint: the shipped one
+    assert checkpoint_path("univ").resolve() == (folder / "univ.pt").resolve()
     (tmp_path / "zara1").write_bytes(b"mine")  # a file of that name here is the user's
     assert checkpoint_path("zara1") == Path("zara1")
     with pytest.raises(ValueError, match="zara1"):
         read_checkpoint("zara1")
-    for other in ("zara1.pt", "sub/zara1", "nosuch"):  # not bare names of shipped ones: as given
+    for other in ("zara1.pt", "sub/zara1", "./hotel", "nosuch"):  # not bare names of shipped ones: as given
         assert checkpoint_path(other) == Path(other)
     with pytest.raises(FileNotFoundError, match="no such file .*the shipped ones, by name: .*sim_crowdnav_pp"):
         read_checkpoint("nosuch")
+    with pytest.raises(FileNotFoundError, match="hotel: no such file"):
+        read_checkpoint("./hotel")
+    with pytest.raises(ValueError, match="'hotel' is a shipped checkpoint's name; pass out="):
+        save_navigation_settings("hotel", max_collision_prob=0.2)
+    copy_path = save_navigation_settings("hotel", tmp_path / "hotel_tuned.pt", max_collision_prob=0.2)
+    assert navigation_settings(read_checkpoint(copy_path)) == {"max_collision_prob": 0.2}
+    assert navigation_settings(read_checkpoint("hotel")) == {"max_collision_prob": 0.3}  # the shipped one unchanged

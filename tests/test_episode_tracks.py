@@ -88,12 +88,28 @@ def test_cli_tracks_into_a_file_is_a_one_line_error(tmp_path, capsys):
     assert len(err) == 1 and "--tracks" in err[0]
 
 
-@pytest.mark.filterwarnings("ignore")
+def test_a_second_run_into_the_same_folder_is_told_of_the_other_files(tmp_path, capsys):
+    args = ["simulate", "--scenario", "circle_crossing", "--planner", "sigp", "--episodes", "1", "--max-steps", "20",
+            "--tracks", str(tmp_path), "--no-progress"]
+    assert main(args + ["--seed", "1"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert main(args + ["--seed", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "also holds 1 other .txt file(s) (circle_crossing_seed1_sigp_0.txt)" in err
+    assert sorted(p.name for p in tmp_path.glob("*.txt")) == ["circle_crossing_seed1_sigp_0.txt",
+                                                              "circle_crossing_seed2_sigp_0.txt"]
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::UserWarning")
 def test_a_crowd_model_trained_on_simulated_tracks_navigates(tmp_path, capsys):
     """configs/train/sim_crowdnav_pp.yaml's workflow in miniature: tracks from the
     simulator, a tiny fit on them alone (every 5th episode held out for
     validation), the checkpoint listing those files and driving ``sigp simulate``."""
     import torch
+
+    pytest.importorskip("lightning")
+    pytest.importorskip("jsonargparse")
     from training.cli import main as train_main
 
     from sigp_torch.resources import bundled

@@ -1,7 +1,7 @@
 # A crowd model learned from the crowd the robot will meet: the shared recipe
 # (base.yaml) on simulated people's tracks instead of recordings. Write the
 # tracks first, at a run seed that no evaluation uses (the crowd of crowdnav_pp
-# does not see the robot, so which planner drives it does not change them):
+# does not see the robot: the planner only decides when an episode ends):
 #   sigp simulate --scenario crowdnav_pp --planner sigp --episodes 200 --seed 3000 --workers 2 \
 #     --tracks out/cnpp_tracks/cnpp3000
 #   python -m training.cli fit --config configs/train/base.yaml --config configs/train/sim_crowdnav_pp.yaml

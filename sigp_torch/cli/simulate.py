@@ -297,6 +297,11 @@ def _run(
         print(f"episode logs: {len(log_paths)} MCAP file(s) in {log_dir}", file=note)
     if tracks_dir is not None:
         print(f"people's tracks: {len(track_paths)} 'frame ped x y' file(s) in {tracks_dir}", file=note)
+        others = sorted(set(Path(tracks_dir).glob("*.txt")) - {Path(t) for t in track_paths})
+        if others:
+            print(f"sigp simulate: warning: --tracks {tracks_dir} also holds {len(others)} other .txt file(s) "
+                  f"({others[0].name}{', ...' if len(others) > 1 else ''}): training on or evaluating that folder "
+                  "reads them too", file=sys.stderr)
     if animate_dir is not None:
         from ..sim.animate import animate_run
 

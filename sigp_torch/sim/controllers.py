@@ -255,8 +255,8 @@ class SIGPController:
 
     The config is ``SIGPConfig(robot_radius=..., ped_radius=..., max_speed=...)``
     taken from the scenario, then ``overrides``, then the variant's changes
-    (``dataclasses.replace``). With ``checkpoint`` (a path, or ``"default"``
-    for the shipped one), ``sigp`` and ``sigp-paper`` take the checkpoint's
+    (``dataclasses.replace``). With ``checkpoint`` (a path, or a shipped
+    checkpoint's name such as ``"default"``), ``sigp`` and ``sigp-paper`` take the checkpoint's
     learned crowd model (``checkpoint.load_crowd_model``: pedestrian kernel,
     flexibility scales, intention proposer) and the navigation settings tuned
     with it on that robot side; every field of ``overrides`` and of the variant

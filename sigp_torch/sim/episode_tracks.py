@@ -1,7 +1,7 @@
 """The people's tracks of simulated episodes as ``frame ped x y`` files.
 
-``sigp simulate --tracks DIR`` writes ``DIR/<planner>_<index>.txt`` per episode:
-the true positions of the simulated people (not the robot, not the noisy
+``sigp simulate --tracks DIR`` writes ``DIR/<scenario>_seed<seed>_<planner>_<index>.txt``
+per episode: the true positions of the simulated people (not the robot, not the noisy
 observations the planner sees), resampled at 0.4 s as in ETH/UCY (frame
 ``10 k`` at ``k * 0.4`` s after the episode's first state), tab-separated, so
 that ``sigp evaluate --data DIR`` scores a crowd model's predictions on the
