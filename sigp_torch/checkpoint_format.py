@@ -23,7 +23,7 @@ import dataclasses
 import os
 import zipfile
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple, Type, Union
+from typing import Any, Dict, Optional, Tuple, Type, Union
 
 import torch
 from torch import nn
@@ -32,11 +32,11 @@ from .bases import HeuristicProposer
 from .config import CrowdModelConfig, InferenceConfig, SIGPConfig
 from .crowd_model import CROWD_MODULE, upgrade_state_keys
 from .proposer import LearnedProposer
-from .resources import bundled, bundled_file
+from .checkpoint_paths import (DEFAULT_NAME, checkpoint_path, default_checkpoint_path,  # noqa: F401
+                               shipped_checkpoint_names, shipped_name)
 
 FORMAT = "sigp-torch/planner"
 VERSION = 2  # 2: the crowd model is the ``crowd.*`` sub-module (version 1 keys are renamed on load)
-DEFAULT_NAME = "default.pt"
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -64,21 +64,6 @@ def stored_config(config: Dict[str, Any], **config_changes: Any) -> SIGPConfig:
     ``config_changes`` apply."""
     legacy = {k: v for k, v in LEGACY_CONFIG_VALUES.items() if k not in config}
     return SIGPConfig.from_dict({**legacy, **config, **config_changes})
-
-
-def default_checkpoint_path() -> Path:
-    """The shipped default checkpoint.
-
-    ``$SIGP_DEFAULT_CHECKPOINT`` if set, else ``default.pt`` of the shipped
-    checkpoints (``sigp_torch.resources.bundled("checkpoints")``: the
-    repository's ``checkpoints/`` or the wheel's package data).
-    """
-    env = os.environ.get("SIGP_DEFAULT_CHECKPOINT")
-    if env:
-        if not Path(env).is_file():
-            raise FileNotFoundError(f"$SIGP_DEFAULT_CHECKPOINT={env}: no such file")
-        return Path(env)
-    return bundled_file("checkpoints", DEFAULT_NAME)
 
 
 def proposer_spec(proposer: nn.Module) -> Dict[str, Any]:
@@ -153,42 +138,6 @@ def write_checkpoint(data: Dict[str, Any], path: PathLike, check=None) -> Path:
             raise
     os.replace(tmp, path)
     return path
-
-
-def shipped_checkpoint_names() -> List[str]:
-    """The names of the shipped checkpoints (``checkpoints/<name>.pt``), sorted; ``[]``
-    when this installation has none."""
-    try:
-        folder = bundled("checkpoints")
-    except FileNotFoundError:
-        return []
-    return sorted(p.stem for p in folder.glob("*.pt"))
-
-
-def shipped_name(path: Optional[PathLike]) -> Optional[str]:
-    """The shipped checkpoint ``path`` names, if it is a bare name (no folder part, not even
-    ``./``) of one (``shipped_checkpoint_names``) and no file of that name is in the working
-    directory; else ``None``. ``None`` and ``"default"`` are not names here (``checkpoint_path``)."""
-    if path is None:
-        return None
-    text = str(path)
-    seps = {"/", "\\", os.sep} | ({os.altsep} if os.altsep else set())
-    if text == "default" or any(c in text for c in seps) or Path(text).is_file():
-        return None
-    return text if text in shipped_checkpoint_names() else None
-
-
-def checkpoint_path(path: Optional[PathLike]) -> Path:
-    """The file of ``path``: ``None`` or ``"default"`` the shipped default (``default_checkpoint_path``:
-    ``$SIGP_DEFAULT_CHECKPOINT`` if set), whatever is in the working directory; a shipped
-    checkpoint's bare name (``shipped_name``, e.g. ``"zara1"``) that checkpoint, unless a file of
-    that name is in the working directory; else ``path`` itself."""
-    if path is None or str(path) == "default":
-        return default_checkpoint_path()
-    name = shipped_name(path)
-    if name is not None:
-        return bundled("checkpoints") / f"{name}.pt"
-    return Path(path)
 
 
 def _archive_kind(path: Path) -> Optional[str]:

@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import List, Optional
 
-__all__ = ["bundled", "bundled_file", "multisite_dir", "KINDS"]
+__all__ = ["bundled", "bundled_file", "bundled_names", "multisite_dir", "KINDS"]
 
 #: The shipped folders (relative to the repository root or the installed package).
 KINDS = ("checkpoints", "configs")
@@ -47,6 +47,16 @@ def bundled_file(kind: str, relative: str) -> Path:
     if not p.is_file():
         raise FileNotFoundError(f"the shipped file {kind}/{relative} is missing from this installation ({p})")
     return p
+
+
+def bundled_names(kind: str, sub: Optional[str], suffix: str) -> List[str]:
+    """The names (stems) of the shipped files ``kind/sub/*<suffix>``, sorted; ``[]`` when this
+    installation lacks the folder (e.g. ``bundled_names("checkpoints", None, ".pt")``)."""
+    try:
+        folder = bundled(kind, sub)
+    except FileNotFoundError:
+        return []
+    return sorted(p.stem for p in folder.glob(f"*{suffix}"))
 
 
 def multisite_dir() -> Optional[Path]:

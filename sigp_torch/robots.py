@@ -101,8 +101,9 @@ def _profiles_dir() -> Optional[Path]:
 
 def robot_profile_names() -> List[str]:
     """Names of the shipped profiles (``configs/robots/*.yaml``)."""
-    d = _profiles_dir()
-    return sorted(p.stem for p in d.glob("*.yaml")) if d is not None else []
+    from .resources import bundled_names
+
+    return bundled_names("configs", "robots", ".yaml")
 
 
 def load_robot_profile(spec: Union[None, str, Path, RobotProfile, Dict[str, Any]] = None) -> RobotProfile:
