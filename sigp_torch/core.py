@@ -18,17 +18,18 @@ proposer module, since TorchScript cannot pass a module to a function)::
 built by ``SIGPPlanner.params()``); ``PlanSettings`` every scalar of the
 configuration (``settings_from_config``).
 """
-from typing import List, NamedTuple, Optional, Tuple
+from typing import NamedTuple, Optional, Tuple
 
 import torch
 
-from .bases import Bases, constant_velocity_estimate_hyper, cv_times, goal_frame, observed_speed, \
-    ped_bases_times, ped_noise_var, pedestrian_bases_hyper, robot_bases_hyper, speed_flex_factor
-from .fallback_bases import escape_bases_hyper, escape_moves, evasive_bases_of, evasive_factor, evasive_posterior
+from .bases import Bases, constant_velocity_estimate_hyper, cv_times, observed_speed, ped_bases_times, \
+    ped_noise_var, pedestrian_bases_hyper, speed_flex_factor
+from .fallback_bases import escape_moves, evasive_factor
 from .posterior import gp_kernel_all
 from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
 from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
 from .plan_settings import PlannerParams, PlanSettings, settings_from_config  # noqa: F401 (re-exported)
+from .robot_frame import ROBOT_FRAME_FIELDS, robot_bases_all, robot_frame, robot_frame_bases  # noqa: F401
 from .select import joint_score, logsumexp_star, marginal_per_robot, select_sampled, star_pick, star_scores
 
 
@@ -122,53 +123,6 @@ def pedestrian_bases(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: to
     return pedestrian_bases_hyper(p.ped_hyper, ph, pm, s.dt, s.horizon, goals, s.ped_goal_noise, p.ped_flex,
                                   p.ped_log_flex_prior, log_prior, s.traceable, s.ped_track_noise, noise, k_all,
                                   ped_speed_scale(p, s, current, endpoint))
-
-
-def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor,
-                    with_evasive: bool) -> Bases:
-    """Regular robot bases ``(B, L, ...)`` then, ``with_evasive``, the evasive ones ``(B, E, ...)``."""
-    m_r = min(s.robot_history, rh.shape[-2])
-    rh = rh[..., rh.shape[-2] - m_r:, :]
-    frame = goal_frame(rh, rg)  # shared by both kinds of bases
-    robot = robot_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.max_speed, p.robot_speeds,
-                              p.robot_laterals, s.robot_goal_noise, s.robot_via_noise, p.robot_flex,
-                              p.robot_log_flex_prior, s.robot_progress_weight, s.traceable, frame, s.robot_retime,
-                              s.robot_retime_min)
-    if not with_evasive:
-        return robot
-    n_e = p.evasive.shape[0]
-    esc_cov: Optional[torch.Tensor] = None
-    parts = [robot]
-    if n_e > 0:
-        moves = p.evasive
-        if s.escape_headings > 0:  # the escape lines' covariances in the same conditioning call
-            esc_moves = escape_moves(s.escape_headings, s.escape_velocity, s.horizon, s.dt, rh.dtype, rh.device)[0]
-            moves = torch.cat((as_dtype(p.evasive, rh.dtype), esc_moves))
-        factor: Optional[Tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = None
-        if p.evasive_chol.dim() == 3 and p.evasive_chol.shape[0] == moves.shape[0] \
-                and p.evasive_chol.shape[-1] == m_r + 2 and p.evasive_v.shape[-1] == s.horizon:
-            factor = (p.evasive_chol, p.evasive_v, p.evasive_cov)  # fixed_factors'
-        mean, cov = evasive_posterior(p.robot_hyper, rh, s.dt, s.horizon, moves, s.robot_goal_noise, s.traceable,
-                                      frame, factor)
-        if s.escape_headings > 0:
-            esc_cov = cov[..., n_e:, :, :]
-            mean = mean[..., :n_e, :, :]
-            cov = cov[..., :n_e, :, :]
-        parts.append(evasive_bases_of(mean, cov, p.robot_flex, p.robot_log_flex_prior))
-    if s.escape_headings > 0:
-        parts.append(escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings,
-                                        s.escape_velocity, s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior,
-                                        s.traceable, frame, esc_cov))
-    if len(parts) == 1:
-        return robot
-    return _cat_bases(parts)
-
-
-def _cat_bases(parts: List[Bases]) -> Bases:
-    """Robot bases ``(B, L, ...)``, ``(B, E, ...)``, ... one after the other (one ``cat`` per field)."""
-    return Bases(torch.cat([b.mean for b in parts], -3), torch.cat([b.cov for b in parts], -3),
-                 torch.cat([b.var for b in parts], -2), torch.cat([b.log_w for b in parts], -1),
-                 torch.cat([b.intent_loglik for b in parts], -1))
 
 
 # --------------------------------------------------------------- overlap

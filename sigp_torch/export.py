@@ -155,7 +155,9 @@ class _PlannerCore(nn.Module):
                                   self.robot_log_flex_prior, self.ped_log_flex_prior, self.robot_speeds,
                                   self.robot_laterals, self.evasive_moves, self.noncollision_table,
                                   self.ped_speed_offset, self.evasive_chol, self.evasive_v, self.evasive_cov,
-                                  self.ped_k_cv, self.ped_k_bases)
+                                  self.ped_k_cv, self.ped_k_bases, self.robot_frame_mean, self.robot_frame_cov,
+                                  self.robot_frame_var, self.robot_frame_log_w, self.robot_frame_loglik,
+                                  self.robot_frame_reach)
 
     def _settings(self) -> core.PlanSettings:
         return core.PlanSettings(self.dt, self.horizon, self.history, self.robot_history, self.max_speed,

@@ -28,7 +28,12 @@ class PlannerParams(NamedTuple):
     constant-velocity estimate and of the bases (``posterior.gp_kernel_all``).
     Used only where their shapes match the call's (else computed), and valid
     for the settings they were built with (``settings_from_config`` of the
-    planner's config).
+    planner's config). robot_frame_mean ``(L + E, T, 2)``, robot_frame_cov
+    ``(L + E, T, T)``, robot_frame_var ``(L + E, T)``, robot_frame_log_w ``(L + E,)``,
+    robot_frame_loglik ``(I,)``, robot_frame_reach ``(1,)``: every robot basis in
+    the goal frame for a history of one position and a goal out of reach, and
+    the distance from which a goal is (``core.robot_frame_bases``; empty: computed
+    per call).
     """
 
     robot_hyper: torch.Tensor
@@ -47,6 +52,12 @@ class PlannerParams(NamedTuple):
     evasive_cov: torch.Tensor
     ped_k_cv: torch.Tensor
     ped_k_bases: torch.Tensor
+    robot_frame_mean: torch.Tensor
+    robot_frame_cov: torch.Tensor
+    robot_frame_var: torch.Tensor
+    robot_frame_log_w: torch.Tensor
+    robot_frame_loglik: torch.Tensor
+    robot_frame_reach: torch.Tensor
 
 
 class PlanSettings(NamedTuple):

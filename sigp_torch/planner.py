@@ -190,15 +190,17 @@ class SIGPPlanner(nn.Module):
         table = noncollision_table(dt, self.robot_speeds.device) if cfg.pointwise_method == "table" \
             else self.robot_speeds.new_zeros(0)
         robot_hyper, ped_hyper = self.robot_kernel.hyper(), self.crowd.kernel.hyper()
-        if torch.is_grad_enabled():
-            empty = self.robot_speeds.new_zeros(0)
-            fixed = (empty, empty, empty, empty, empty)
-        else:
-            fixed = core.fixed_factors(robot_hyper, ped_hyper, self.evasive_moves, self.settings())
-        return PlannerParams(robot_hyper, ped_hyper, self.robot_flex(), self.crowd.flex(),
-                             torch.log_softmax(self.robot_flex_logits, -1), self.crowd.log_flex_prior(),
-                             self.robot_speeds, self.robot_laterals, self.evasive_moves, table,
-                             self.crowd.speed_offset(), *fixed)
+        empty = self.robot_speeds.new_zeros(0)
+        grad = torch.is_grad_enabled()
+        fixed = (empty,) * 5 if grad else core.fixed_factors(robot_hyper, ped_hyper, self.evasive_moves,
+                                                              self.settings())
+        params = PlannerParams(robot_hyper, ped_hyper, self.robot_flex(), self.crowd.flex(),
+                               torch.log_softmax(self.robot_flex_logits, -1), self.crowd.log_flex_prior(),
+                               self.robot_speeds, self.robot_laterals, self.evasive_moves, table,
+                               self.crowd.speed_offset(), *fixed, *((empty,) * 6))
+        if grad or cfg.robot_history != 1:
+            return params
+        return params._replace(**dict(zip(core.ROBOT_FRAME_FIELDS, core.robot_frame_bases(params, self.settings()))))
 
     def settings(self) -> PlanSettings:
         """The core's ``PlanSettings`` of this planner's config."""

@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from sigp_torch import SIGPConfig, SIGPPlanner, core
-from sigp_torch.bases import goal_frame
-from sigp_torch.fallback_bases import escape_bases_hyper, evasive_bases_hyper
+from sigp_torch.bases import goal_frame, robot_bases_hyper
+from sigp_torch.fallback_bases import escape_bases_hyper, evasive_bases_hyper, evasive_posterior, escape_moves
 from sigp_torch.scenes import random_scene
 from sigp_torch.validate import check_scene
 
@@ -40,20 +40,40 @@ def test_plans_follow_a_changed_parameter():
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
 def test_evasive_and_escape_bases_in_one_call_equal_each_alone(dtype):
+    """In the goal frame, where the planner builds them, bit for bit; in the world
+    frame (the bases' own functions on world coordinates) to rounding."""
     planner = SIGPPlanner(SIGPConfig(dtype=dtype))
     p, s = planner.params(), planner.settings()
     rh = torch.tensor([[[0.0, 0.0], [0.3, 0.1]], [[1.0, 2.0], [1.0, 2.0]]], dtype=p.robot_hyper.dtype)[:, -1:]
     rg = torch.tensor([[4.0, 3.0], [1.0, 2.0]], dtype=rh.dtype)  # the second at its goal
-    both = core.robot_bases_all(p, s, rh, rg, True)
-    regular = core.robot_bases_all(p, s, rh, rg, False)
-    frame = goal_frame(rh, rg)
-    ev = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise, p.robot_flex,
+    cur, dist, unit, _ = goal_frame(rh, rg)
+    turn = torch.where((dist > 1e-6).unsqueeze(-1), unit, torch.tensor([1.0, 0.0], dtype=rh.dtype))
+    both = core.robot_frame(p, s, rh, cur, dist, turn, True)
+    regular = core.robot_frame(p, s, rh, cur, dist, turn, False)
+    on = (dist > 1e-6).to(rh.dtype)
+    zero = torch.zeros_like(on)
+    frame = (torch.zeros_like(cur), dist, torch.stack((on, zero), -1), torch.stack((zero, on), -1))
+    rh_f, rg_f = torch.zeros_like(rh), torch.stack((dist, zero), -1)
+    ev = evasive_bases_hyper(p.robot_hyper, rh_f, rg_f, s.dt, s.horizon, p.evasive, s.robot_goal_noise, p.robot_flex,
                              p.robot_log_flex_prior, False, frame)
-    esc = escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings, s.escape_velocity,
+    esc = escape_bases_hyper(p.robot_hyper, rh_f, rg_f, s.dt, s.horizon, s.escape_headings, s.escape_velocity,
                              s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior, False, frame)
     for name in ("mean", "cov", "var", "log_w"):
         want = torch.cat((getattr(regular, name), getattr(ev, name), getattr(esc, name)), 1)
         assert torch.equal(getattr(both, name), want), name
+    world = core.robot_bases_all(p, s, rh, rg, True)
+    frame_w = goal_frame(rh, rg)
+    reg_w = robot_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.max_speed, p.robot_speeds, p.robot_laterals,
+                              s.robot_goal_noise, s.robot_via_noise, p.robot_flex, p.robot_log_flex_prior,
+                              s.robot_progress_weight, False, frame_w, s.robot_retime, s.robot_retime_min)
+    ev_w = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise, p.robot_flex,
+                               p.robot_log_flex_prior, False, frame_w)
+    esc_w = escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings, s.escape_velocity,
+                               s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior, False, frame_w)
+    tol = {"rtol": 1e-12, "atol": 1e-12} if dtype == "float64" else {"rtol": 1e-5, "atol": 2e-6}
+    for name in ("mean", "cov", "var", "log_w"):
+        want = torch.cat((getattr(reg_w, name), getattr(ev_w, name), getattr(esc_w, name)), 1)
+        torch.testing.assert_close(getattr(world, name), want, **tol)
 
 
 def test_robot_errors_still_come_before_mask_errors():
@@ -179,3 +199,70 @@ def test_a_new_config_gets_new_fixed_time_factors():
             for x, y in ((a.peds.mean, b.peds.mean), (a.robot.mean, b.robot.mean), (a.robot.cov, b.robot.cov),
                          (a.log_lambda, b.log_lambda)):
                 assert torch.equal(x, y)
+
+
+def _world_bases(p, s, rh, rg):
+    """Every robot basis conditioned in world coordinates (the bases' own functions,
+    no goal frame, no kept tensors): the reference of ``core.robot_bases_all``."""
+    rh = rh[..., rh.shape[-2] - min(s.robot_history, rh.shape[-2]):, :]
+    frame = goal_frame(rh, rg)
+    reg = robot_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.max_speed, p.robot_speeds, p.robot_laterals,
+                            s.robot_goal_noise, s.robot_via_noise, p.robot_flex, p.robot_log_flex_prior,
+                            s.robot_progress_weight, False, frame, s.robot_retime, s.robot_retime_min)
+    ev = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise, p.robot_flex,
+                             p.robot_log_flex_prior, False, frame)
+    esc = escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings, s.escape_velocity,
+                             s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior, False, frame)
+    return [torch.cat((getattr(reg, f), getattr(ev, f), getattr(esc, f)), 1) for f in ("mean", "cov", "var", "log_w")]
+
+
+@pytest.mark.parametrize("robot_history", [1, 2])
+def test_goal_frame_bases_equal_the_world_frame_conditioning(robot_history):
+    """``robot_bases_all`` (goal frame, and far from the goal the kept
+    ``robot_frame_*`` tensors) equals conditioning in world coordinates, float64,
+    for goals in every direction, near (within reach), far and at the robot."""
+    planner = SIGPPlanner(SIGPConfig(dtype="float64", robot_history=robot_history))
+    gen = torch.Generator().manual_seed(8)
+    used = 0
+    with torch.no_grad():
+        p, s = planner.params(), planner.settings()
+        assert (p.robot_frame_mean.numel() > 0) == (robot_history == 1)
+        for k in range(24):
+            rh = torch.randn(3, robot_history, 2, generator=gen, dtype=torch.float64) * 3.0
+            rh[:, :-1] = rh[:, -1:] - 0.4 * torch.randn(3, robot_history - 1, 2, generator=gen, dtype=torch.float64)
+            ang = torch.rand(3, generator=gen, dtype=torch.float64) * 6.283185307179586
+            far = [0.0, 2.0, 9.0][k % 3]  # at the robot, within reach (4.8 m), beyond
+            rg = rh[:, -1] + far * torch.stack((ang.cos(), ang.sin()), -1)
+            got = core.robot_bases_all(p, s, rh, rg, True)
+            used += int(far > 4.8 and robot_history == 1)
+            for a, w in zip((got.mean, got.cov, got.var, got.log_w), _world_bases(p, s, rh, rg)):
+                torch.testing.assert_close(a, w, rtol=1e-10, atol=1e-10)
+    assert used == (8 if robot_history == 1 else 0)  # scenes the kept tensors served
+
+
+def test_kept_goal_frame_bases_are_what_the_frame_computes_and_only_out_of_reach():
+    """The kept tensors give bit for bit what conditioning in the goal frame gives
+    (one scene and a batch), and are not used within reach of the goal, for
+    longer histories, under ``traceable`` or with other kept shapes."""
+    for dtype in ("float32", "float64"):
+        planner = SIGPPlanner(SIGPConfig(dtype=dtype))
+        with torch.no_grad():
+            p, s = planner.params(), planner.settings()
+            plain = p._replace(**{f: p.robot_speeds.new_zeros(0) for f in core.ROBOT_FRAME_FIELDS})
+            dt = p.robot_hyper.dtype
+            for b in (1, 3):
+                rh = torch.randn(b, 1, 2, dtype=dt)
+                ang = torch.rand(b, dtype=dt) * 6.28
+                reach = float(p.robot_frame_reach)
+                for dist, kept in ((reach + 1e-3, True), (reach * 3.0, True), (reach - 1e-3, False), (0.0, False)):
+                    rg = rh[:, -1] + dist * torch.stack((ang.cos(), ang.sin()), -1)
+                    a = core.robot_bases_all(p, s, rh, rg, True)
+                    c = core.robot_bases_all(plain, s, rh, rg, True)
+                    for x, y in zip(a, c):
+                        assert x.shape == y.shape and torch.equal(x, y)
+                    # the kept tensors are used exactly where the goal is out of reach: poisoned, they show
+                    bad = p._replace(robot_frame_mean=p.robot_frame_mean + 1.0)
+                    moved = core.robot_bases_all(bad, s, rh, rg, True).mean
+                    assert torch.equal(moved, a.mean) != kept
+                    assert torch.equal(core.robot_bases_all(bad, s._replace(traceable=True), rh, rg, True).mean,
+                                       core.robot_bases_all(plain, s._replace(traceable=True), rh, rg, True).mean)
