@@ -24,7 +24,6 @@ ROBOT_FRAME_FIELDS = ("robot_frame_mean", "robot_frame_cov", "robot_frame_var", 
                       "robot_frame_loglik", "robot_frame_reach")  # robot_frame_bases' outputs, in order
 
 
-
 def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor,
                     with_evasive: bool) -> Bases:
     """Regular robot bases ``(B, L, ...)`` then, ``with_evasive``, the evasive ones ``(B, E, ...)``.
@@ -36,14 +35,15 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     short of it) with a history of one position, the goal-frame bases are the
     same in every scene: they are then taken from ``PlannerParams``'
     ``robot_frame_*`` tensors (``robot_frame_bases``, kept with the parameters;
-    bit for bit what this function computes, not under ``traceable``)."""
+    bit for bit what this function computes, not under ``traceable``; the
+    regular ones alone without ``with_evasive``)."""
     m_r = min(s.robot_history, rh.shape[-2])
     rh = rh[..., rh.shape[-2] - m_r:, :]
-    cur, dist, unit, perp = goal_frame(rh, rg)
+    cur, dist, unit, _ = goal_frame(rh, rg)
     turn = torch.where((dist > 1e-6).unsqueeze(-1), unit, _x_axis(dist))  # shape: (B, 2)
-    if not s.traceable and with_evasive and m_r == 1 and p.robot_frame_mean.dim() == 3 \
+    if not s.traceable and m_r == 1 and p.robot_frame_mean.dim() == 3 \
             and p.robot_frame_mean.dtype == rh.dtype and bool((dist >= p.robot_frame_reach).all()):
-        local = _kept_frame_bases(p, rh.shape[0])
+        local = _kept_frame_bases(p, rh.shape[0], with_evasive)
     else:
         local = robot_frame(p, s, rh, cur, dist, turn, with_evasive)
     mean = local.mean
@@ -53,13 +53,19 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     return Bases(world, local.cov, local.var, local.log_w, local.intent_loglik)
 
 
-def _kept_frame_bases(p: PlannerParams, b: int) -> Bases:
-    """``PlannerParams``' goal-frame bases for ``b`` scenes (expanded, not copied)."""
-    return Bases(p.robot_frame_mean.expand([b] + list(p.robot_frame_mean.shape)),
-                 p.robot_frame_cov.expand([b] + list(p.robot_frame_cov.shape)),
-                 p.robot_frame_var.expand([b] + list(p.robot_frame_var.shape)),
-                 p.robot_frame_log_w.expand([b] + list(p.robot_frame_log_w.shape)),
-                 p.robot_frame_loglik.expand([b] + list(p.robot_frame_loglik.shape)))
+def _kept_frame_bases(p: PlannerParams, b: int, with_evasive: bool) -> Bases:
+    """``PlannerParams``' goal-frame bases for ``b`` scenes (expanded, not copied);
+    without ``with_evasive`` the regular ones, which come first (each part of
+    ``_cat_bases`` keeps its own normalisation)."""
+    n_i = p.robot_frame_loglik.shape[0]
+    n_l = p.robot_frame_mean.shape[0]
+    if not with_evasive:
+        n_i = p.robot_speeds.shape[0] * p.robot_laterals.shape[0]
+        n_l = n_i * p.robot_flex.shape[0]
+    return Bases(p.robot_frame_mean[:n_l].expand([b, n_l] + list(p.robot_frame_mean.shape[1:])),
+                 p.robot_frame_cov[:n_l].expand([b, n_l] + list(p.robot_frame_cov.shape[1:])),
+                 p.robot_frame_var[:n_l].expand([b, n_l] + list(p.robot_frame_var.shape[1:])),
+                 p.robot_frame_log_w[:n_l].expand([b, n_l]), p.robot_frame_loglik[:n_i].expand([b, n_i]))
 
 
 def _x_axis(dist: torch.Tensor) -> torch.Tensor:

@@ -5,7 +5,7 @@ import torch
 
 from sigp_torch import SIGPConfig, SIGPPlanner, core
 from sigp_torch.bases import goal_frame, robot_bases_hyper
-from sigp_torch.fallback_bases import escape_bases_hyper, evasive_bases_hyper, evasive_posterior, escape_moves
+from sigp_torch.fallback_bases import escape_bases_hyper, evasive_bases_hyper
 from sigp_torch.scenes import random_scene
 from sigp_torch.validate import check_scene
 
@@ -62,18 +62,9 @@ def test_evasive_and_escape_bases_in_one_call_equal_each_alone(dtype):
         want = torch.cat((getattr(regular, name), getattr(ev, name), getattr(esc, name)), 1)
         assert torch.equal(getattr(both, name), want), name
     world = core.robot_bases_all(p, s, rh, rg, True)
-    frame_w = goal_frame(rh, rg)
-    reg_w = robot_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.max_speed, p.robot_speeds, p.robot_laterals,
-                              s.robot_goal_noise, s.robot_via_noise, p.robot_flex, p.robot_log_flex_prior,
-                              s.robot_progress_weight, False, frame_w, s.robot_retime, s.robot_retime_min)
-    ev_w = evasive_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, p.evasive, s.robot_goal_noise, p.robot_flex,
-                               p.robot_log_flex_prior, False, frame_w)
-    esc_w = escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings, s.escape_velocity,
-                               s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior, False, frame_w)
     tol = {"rtol": 1e-12, "atol": 1e-12} if dtype == "float64" else {"rtol": 1e-5, "atol": 2e-6}
-    for name in ("mean", "cov", "var", "log_w"):
-        want = torch.cat((getattr(reg_w, name), getattr(ev_w, name), getattr(esc_w, name)), 1)
-        torch.testing.assert_close(getattr(world, name), want, **tol)
+    for got, want in zip((world.mean, world.cov, world.var, world.log_w), _world_bases(p, s, rh, rg)):
+        torch.testing.assert_close(got, want, **tol)
 
 
 def test_robot_errors_still_come_before_mask_errors():
@@ -256,10 +247,11 @@ def test_kept_goal_frame_bases_are_what_the_frame_computes_and_only_out_of_reach
                 reach = float(p.robot_frame_reach)
                 for dist, kept in ((reach + 1e-3, True), (reach * 3.0, True), (reach - 1e-3, False), (0.0, False)):
                     rg = rh[:, -1] + dist * torch.stack((ang.cos(), ang.sin()), -1)
-                    a = core.robot_bases_all(p, s, rh, rg, True)
-                    c = core.robot_bases_all(plain, s, rh, rg, True)
-                    for x, y in zip(a, c):
-                        assert x.shape == y.shape and torch.equal(x, y)
+                    for evasive in (False, True):
+                        a = core.robot_bases_all(p, s, rh, rg, evasive)
+                        c = core.robot_bases_all(plain, s, rh, rg, evasive)
+                        for x, y in zip(a, c):
+                            assert x.shape == y.shape and torch.equal(x, y)
                     # the kept tensors are used exactly where the goal is out of reach: poisoned, they show
                     bad = p._replace(robot_frame_mean=p.robot_frame_mean + 1.0)
                     moved = core.robot_bases_all(bad, s, rh, rg, True).mean
