@@ -32,7 +32,7 @@ class PlannerParams(NamedTuple):
     ``(L + E, T, T)``, robot_frame_var ``(L + E, T)``, robot_frame_log_w ``(L + E,)``,
     robot_frame_loglik ``(I,)``, robot_frame_reach ``(1,)``: every robot basis in
     the goal frame for a history of one position and a goal out of reach, and
-    the distance from which a goal is (``core.robot_frame_bases``; empty: computed
+    the distance from which a goal is out of reach (``core.robot_frame_bases``; empty: computed
     per call).
     """
 

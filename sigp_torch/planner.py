@@ -185,8 +185,7 @@ class SIGPPlanner(nn.Module):
         """Without gradients with the fixed-time factors (``core.fixed_factors``) and,
         for a one-position robot history, the goal-frame robot bases
         (``core.robot_frame_bases``); with gradients without either (each call then
-        conditions as it always did: the same operations in the same order, so the
-        same gradients)."""
+        conditions: the same operations in the same order, so the same gradients)."""
         cfg = self.config
         dt = cfg.torch_dtype
         table = noncollision_table(dt, self.robot_speeds.device) if cfg.pointwise_method == "table" \

@@ -35,14 +35,15 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     short of it) with a history of one position, the goal-frame bases are the
     same in every scene: they are then taken from ``PlannerParams``'
     ``robot_frame_*`` tensors (``robot_frame_bases``, kept with the parameters;
-    bit for bit what this function computes, not under ``traceable``; the
-    regular ones alone without ``with_evasive``)."""
+    bit for bit what this function computes, tested on the CPU; not under
+    ``traceable``; the regular ones alone without ``with_evasive``)."""
     m_r = min(s.robot_history, rh.shape[-2])
     rh = rh[..., rh.shape[-2] - m_r:, :]
     cur, dist, unit, _ = goal_frame(rh, rg)
     turn = torch.where((dist > 1e-6).unsqueeze(-1), unit, _x_axis(dist))  # shape: (B, 2)
-    if not s.traceable and m_r == 1 and p.robot_frame_mean.dim() == 3 \
-            and p.robot_frame_mean.dtype == rh.dtype and bool((dist >= p.robot_frame_reach).all()):
+    if not s.traceable and m_r == 1 and p.robot_frame_mean.dim() == 3 and p.robot_frame_mean.shape[-2] == s.horizon \
+            and p.robot_frame_mean.dtype == rh.dtype \
+            and bool(((dist >= p.robot_frame_reach) & (dist > 1e-6)).all()):
         local = _kept_frame_bases(p, rh.shape[0], with_evasive)
     else:
         local = robot_frame(p, s, rh, cur, dist, turn, with_evasive)
@@ -54,18 +55,20 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
 
 
 def _kept_frame_bases(p: PlannerParams, b: int, with_evasive: bool) -> Bases:
-    """``PlannerParams``' goal-frame bases for ``b`` scenes (expanded, not copied);
-    without ``with_evasive`` the regular ones, which come first (each part of
+    """``PlannerParams``' goal-frame bases for ``b`` scenes (copies: the bases a caller
+    gets are its own to write to, as when they are conditioned); without
+    ``with_evasive`` the regular ones, which come first (each part of
     ``_cat_bases`` keeps its own normalisation)."""
     n_i = p.robot_frame_loglik.shape[0]
     n_l = p.robot_frame_mean.shape[0]
     if not with_evasive:
         n_i = p.robot_speeds.shape[0] * p.robot_laterals.shape[0]
         n_l = n_i * p.robot_flex.shape[0]
-    return Bases(p.robot_frame_mean[:n_l].expand([b, n_l] + list(p.robot_frame_mean.shape[1:])),
-                 p.robot_frame_cov[:n_l].expand([b, n_l] + list(p.robot_frame_cov.shape[1:])),
-                 p.robot_frame_var[:n_l].expand([b, n_l] + list(p.robot_frame_var.shape[1:])),
-                 p.robot_frame_log_w[:n_l].expand([b, n_l]), p.robot_frame_loglik[:n_i].expand([b, n_i]))
+    return Bases(p.robot_frame_mean[:n_l].expand([b, n_l] + list(p.robot_frame_mean.shape[1:])).clone(),
+                 p.robot_frame_cov[:n_l].expand([b, n_l] + list(p.robot_frame_cov.shape[1:])).clone(),
+                 p.robot_frame_var[:n_l].expand([b, n_l] + list(p.robot_frame_var.shape[1:])).clone(),
+                 p.robot_frame_log_w[:n_l].expand([b, n_l]).clone(),
+                 p.robot_frame_loglik[:n_i].expand([b, n_i]).clone())
 
 
 def _x_axis(dist: torch.Tensor) -> torch.Tensor:

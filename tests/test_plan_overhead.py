@@ -63,7 +63,7 @@ def test_evasive_and_escape_bases_in_one_call_equal_each_alone(dtype):
         assert torch.equal(getattr(both, name), want), name
     world = core.robot_bases_all(p, s, rh, rg, True)
     tol = {"rtol": 1e-12, "atol": 1e-12} if dtype == "float64" else {"rtol": 1e-5, "atol": 2e-6}
-    for got, want in zip((world.mean, world.cov, world.var, world.log_w), _world_bases(p, s, rh, rg)):
+    for got, want in zip(world, _world_bases(p, s, rh, rg)):
         torch.testing.assert_close(got, want, **tol)
 
 
@@ -83,7 +83,8 @@ def test_robot_errors_still_come_before_mask_errors():
 def _without_fixed(p: core.PlannerParams) -> core.PlannerParams:
     """``p`` with its fixed-time factors emptied: every conditioning computed per call."""
     empty = p.robot_speeds.new_zeros(0)
-    return p._replace(evasive_chol=empty, evasive_v=empty, evasive_cov=empty, ped_k_cv=empty, ped_k_bases=empty)
+    return p._replace(evasive_chol=empty, evasive_v=empty, evasive_cov=empty, ped_k_cv=empty, ped_k_bases=empty,
+                      **{f: empty for f in core.ROBOT_FRAME_FIELDS})
 
 
 def _scene(cfg: SIGPConfig, n: int, seed: int, m_r: int, m: int):
@@ -139,10 +140,12 @@ def test_fixed_time_factors_follow_the_parameters_and_are_left_out_under_autogra
         planner.robot_kernel.raw_acceleration.add_(0.3)
         planner.crowd.kernel.raw_velocity_scale.add_(0.2)
         after = planner.params()
-    for name in ("evasive_chol", "evasive_v", "evasive_cov", "ped_k_cv", "ped_k_bases"):
+    for name in ("evasive_chol", "evasive_v", "evasive_cov", "ped_k_cv", "ped_k_bases", "robot_frame_mean",
+                 "robot_frame_cov", "robot_frame_var", "robot_frame_log_w", "robot_frame_loglik"):
         assert not torch.equal(getattr(before, name), getattr(after, name)), name
     p = planner.params()  # with gradients: nothing kept (each call conditions as without the factors)
     assert p.evasive_chol.numel() == 0 and p.ped_k_cv.numel() == 0 and p.ped_k_bases.numel() == 0
+    assert all(getattr(p, f).numel() == 0 for f in core.ROBOT_FRAME_FIELDS)
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
@@ -204,7 +207,8 @@ def _world_bases(p, s, rh, rg):
                              p.robot_log_flex_prior, False, frame)
     esc = escape_bases_hyper(p.robot_hyper, rh, rg, s.dt, s.horizon, s.escape_headings, s.escape_velocity,
                              s.robot_goal_noise, p.robot_flex, p.robot_log_flex_prior, False, frame)
-    return [torch.cat((getattr(reg, f), getattr(ev, f), getattr(esc, f)), 1) for f in ("mean", "cov", "var", "log_w")]
+    return [torch.cat((getattr(reg, f), getattr(ev, f), getattr(esc, f)), 1)
+            for f in ("mean", "cov", "var", "log_w", "intent_loglik")]
 
 
 @pytest.mark.parametrize("robot_history", [1, 2])
@@ -225,25 +229,29 @@ def test_goal_frame_bases_equal_the_world_frame_conditioning(robot_history):
             far = [0.0, 2.0, 9.0][k % 3]  # at the robot, within reach (4.8 m), beyond
             rg = rh[:, -1] + far * torch.stack((ang.cos(), ang.sin()), -1)
             got = core.robot_bases_all(p, s, rh, rg, True)
-            used += int(far > 4.8 and robot_history == 1)
-            for a, w in zip((got.mean, got.cov, got.var, got.log_w), _world_bases(p, s, rh, rg)):
+            for a, w in zip(got, _world_bases(p, s, rh, rg)):
                 torch.testing.assert_close(a, w, rtol=1e-10, atol=1e-10)
-    assert used == (8 if robot_history == 1 else 0)  # scenes the kept tensors served
+            if p.robot_frame_mean.numel() > 0:  # served by the kept tensors? poisoned, they show
+                bad = p._replace(robot_frame_mean=p.robot_frame_mean + 1.0)
+                used += int(not torch.equal(core.robot_bases_all(bad, s, rh, rg, True).mean, got.mean))
+    assert used == (8 if robot_history == 1 else 0)  # the far goals, with a one-position history
 
 
 def test_kept_goal_frame_bases_are_what_the_frame_computes_and_only_out_of_reach():
     """The kept tensors give bit for bit what conditioning in the goal frame gives
-    (one scene and a batch), and are not used within reach of the goal, for
-    longer histories, under ``traceable`` or with other kept shapes."""
+    (one scene and a batch, with and without the fallbacks), as copies (a write
+    to a plan's bases leaves the next plan alone), and are not used within
+    reach of the goal, at it, or under ``traceable``."""
     for dtype in ("float32", "float64"):
         planner = SIGPPlanner(SIGPConfig(dtype=dtype))
         with torch.no_grad():
             p, s = planner.params(), planner.settings()
             plain = p._replace(**{f: p.robot_speeds.new_zeros(0) for f in core.ROBOT_FRAME_FIELDS})
             dt = p.robot_hyper.dtype
+            gen = torch.Generator().manual_seed(3)
             for b in (1, 3):
-                rh = torch.randn(b, 1, 2, dtype=dt)
-                ang = torch.rand(b, dtype=dt) * 6.28
+                rh = torch.randn(b, 1, 2, dtype=dt, generator=gen)
+                ang = torch.rand(b, dtype=dt, generator=gen) * 6.28
                 reach = float(p.robot_frame_reach)
                 for dist, kept in ((reach + 1e-3, True), (reach * 3.0, True), (reach - 1e-3, False), (0.0, False)):
                     rg = rh[:, -1] + dist * torch.stack((ang.cos(), ang.sin()), -1)
@@ -256,5 +264,9 @@ def test_kept_goal_frame_bases_are_what_the_frame_computes_and_only_out_of_reach
                     bad = p._replace(robot_frame_mean=p.robot_frame_mean + 1.0)
                     moved = core.robot_bases_all(bad, s, rh, rg, True).mean
                     assert torch.equal(moved, a.mean) != kept
+                    first = a.cov.clone()
+                    a.cov.mul_(100.0)
+                    a.var.mul_(100.0)
+                    assert torch.equal(core.robot_bases_all(p, s, rh, rg, True).cov, first)
                     assert torch.equal(core.robot_bases_all(bad, s._replace(traceable=True), rh, rg, True).mean,
                                        core.robot_bases_all(plain, s._replace(traceable=True), rh, rg, True).mean)
