@@ -276,16 +276,22 @@ def pedestrian_bases_hyper(hyper: torch.Tensor, history: torch.Tensor, mask: tor
     return expand_flexibility_shared(mean, cov.unsqueeze(-3), loglik, flex, log_flex_prior)
 
 
+def has_goal_direction(dist: torch.Tensor) -> torch.Tensor:
+    """Where a robot ``dist`` (m) from its goal has a direction to it (``dist > 1e-6``;
+    closer, ``goal_frame`` gives zero vectors): a bool tensor of ``dist``'s shape."""
+    return dist > 1e-6
+
+
 def goal_frame(history: torch.Tensor, goal: torch.Tensor
                ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """The robot's position now ``(..., 2)``, its distance to the goal ``(...)``,
     the unit vector to the goal and its left normal ``(..., 2)`` each (zeros at
-    the goal). Finite gradients everywhere (``safe_norm``)."""
+    the goal: ``has_goal_direction`` false). Finite gradients everywhere (``safe_norm``)."""
     cur = history[..., -1, :]
     to_goal = goal - cur
     dist = safe_norm(to_goal)
     unit = to_goal / dist.clamp_min(eps(history.dtype) ** 0.5).unsqueeze(-1)
-    unit = torch.where((dist > 1e-6).unsqueeze(-1), unit, torch.zeros_like(unit))
+    unit = torch.where(has_goal_direction(dist).unsqueeze(-1), unit, torch.zeros_like(unit))
     perp = torch.stack((-unit[..., 1], unit[..., 0]), -1)
     return cur, dist, unit, perp
 
@@ -422,7 +428,7 @@ def retimed_robot_bases(hyper: torch.Tensor, history: torch.Tensor, cur: torch.T
     batch = list(cur.shape[:-1])
     t_now = t_hist[-1]
     # at the goal the frame has no lateral direction: the route is the (zero) reach
-    on = (dist > 1e-6).to(dtype).unsqueeze(-1).unsqueeze(-1)  # shape: (..., 1, 1)
+    on = has_goal_direction(dist).to(dtype).unsqueeze(-1).unsqueeze(-1)  # shape: (..., 1, 1)
     legs = torch.stack((0.5 * reach.unsqueeze(-1).expand(batch + [n_p, n_q]), lat * on.expand(batch + [n_p, n_q])),
                        -1)
     path = 2.0 * safe_norm(legs)  # shape: (..., P, Q)

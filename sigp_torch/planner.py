@@ -193,15 +193,15 @@ class SIGPPlanner(nn.Module):
         robot_hyper, ped_hyper = self.robot_kernel.hyper(), self.crowd.kernel.hyper()
         empty = self.robot_speeds.new_zeros(0)
         grad = torch.is_grad_enabled()
-        fixed = (empty,) * 5 if grad else core.fixed_factors(robot_hyper, ped_hyper, self.evasive_moves,
-                                                              self.settings())
+        settings = self.settings()
+        fixed = (empty,) * 5 if grad else core.fixed_factors(robot_hyper, ped_hyper, self.evasive_moves, settings)
         params = PlannerParams(robot_hyper, ped_hyper, self.robot_flex(), self.crowd.flex(),
                                torch.log_softmax(self.robot_flex_logits, -1), self.crowd.log_flex_prior(),
                                self.robot_speeds, self.robot_laterals, self.evasive_moves, table,
-                               self.crowd.speed_offset(), *fixed, *((empty,) * 6))
+                               self.crowd.speed_offset(), *fixed, *((empty,) * len(core.ROBOT_FRAME_FIELDS)))
         if grad or cfg.robot_history != 1:
             return params
-        return params._replace(**dict(zip(core.ROBOT_FRAME_FIELDS, core.robot_frame_bases(params, self.settings()))))
+        return params._replace(**dict(zip(core.ROBOT_FRAME_FIELDS, core.robot_frame_bases(params, settings))))
 
     def settings(self) -> PlanSettings:
         """The core's ``PlanSettings`` of this planner's config."""

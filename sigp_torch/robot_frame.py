@@ -15,7 +15,7 @@ from typing import List, Optional, Tuple
 
 import torch
 
-from .bases import Bases, goal_frame, robot_bases_hyper
+from .bases import Bases, goal_frame, has_goal_direction, robot_bases_hyper
 from .fallback_bases import escape_bases_hyper, escape_moves, evasive_bases_of, evasive_posterior
 from .numerics import as_dtype
 from .plan_settings import PlannerParams, PlanSettings
@@ -40,10 +40,10 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     m_r = min(s.robot_history, rh.shape[-2])
     rh = rh[..., rh.shape[-2] - m_r:, :]
     cur, dist, unit, _ = goal_frame(rh, rg)
-    turn = torch.where((dist > 1e-6).unsqueeze(-1), unit, _x_axis(dist))  # shape: (B, 2)
+    turn = torch.where(has_goal_direction(dist).unsqueeze(-1), unit, _x_axis(dist))  # shape: (B, 2)
     if not s.traceable and m_r == 1 and p.robot_frame_mean.dim() == 3 and p.robot_frame_mean.shape[-2] == s.horizon \
             and p.robot_frame_mean.dtype == rh.dtype \
-            and bool(((dist >= p.robot_frame_reach) & (dist > 1e-6)).all()):
+            and bool(((dist >= p.robot_frame_reach) & has_goal_direction(dist)).all()):
         local = _kept_frame_bases(p, rh.shape[0], with_evasive)
     else:
         local = robot_frame(p, s, rh, cur, dist, turn, with_evasive)
@@ -86,7 +86,7 @@ def robot_frame(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, cur: torch.
     tx = turn[..., 0].unsqueeze(-1)
     ty = turn[..., 1].unsqueeze(-1)
     rh_f = torch.stack((d[..., 0] * tx + d[..., 1] * ty, d[..., 1] * tx - d[..., 0] * ty), -1)
-    on = (dist > 1e-6).to(rh.dtype)
+    on = has_goal_direction(dist).to(rh.dtype)
     zero = torch.zeros_like(on)
     frame = (torch.zeros_like(cur), dist, torch.stack((on, zero), -1), torch.stack((zero, on), -1))
     rg_f = torch.stack((dist, zero), -1)
