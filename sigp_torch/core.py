@@ -26,7 +26,8 @@ from .bases import Bases, constant_velocity_estimate_hyper, cv_times, observed_s
     ped_noise_var, pedestrian_bases_hyper, speed_flex_factor
 from .fallback_bases import escape_moves, evasive_factor
 from .posterior import gp_kernel_all
-from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps, sparse_pointwise
+from .overlap import _per_step, log_noncollision_small_radius, log_overlap_paper_joint, refine_steps
+from .overlap_sparse import sparse_pointwise
 from .numerics import as_dtype, eps, logsumexp_dim, safe_norm
 from .plan_settings import PlannerParams, PlanSettings, settings_from_config  # noqa: F401 (re-exported)
 from .robot_frame import ROBOT_FRAME_FIELDS, robot_bases_all, robot_frame, robot_frame_bases  # noqa: F401
@@ -128,15 +129,17 @@ def pedestrian_bases(p: PlannerParams, s: PlanSettings, ph: torch.Tensor, pm: to
 # --------------------------------------------------------------- overlap
 def _pointwise_sparse(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
                       steps: int, window: int, contact_distance: float,
-                      velocity_std: float = 0.0) -> Tuple[torch.Tensor, torch.Tensor]:
+                      velocity_std: float = 0.0, rho_extra: Optional[torch.Tensor] = None
+                      ) -> Tuple[torch.Tensor, torch.Tensor]:
     """``sum_tau log(1 - P_tau)`` ``(B, L, n, K)`` over the first ``steps``
     refined steps and the per-step values of the first ``window`` of them
     ``(B, L, n, K, H)``, contact within ``contact_distance``, sparse
-    (``overlap.sparse_pointwise``: only the steps within reach are evaluated,
+    (``overlap_sparse.sparse_pointwise``: only the steps within reach are evaluated,
     found coarse to fine; gaps once per pair of intentions, the flexibility
     scales sharing a mean). ``velocity_std > 0`` raises each pedestrian basis's
     variance ``t`` s ahead by ``(velocity_std t)^2`` (refined step ``j`` is
-    ``t = dt (1 + j / substeps)``)."""
+    ``t = dt (1 + j / substeps)``). ``rho_extra (B, n)``: each person's addition to
+    ``contact_distance`` (``radius_extra``), or None."""
     r_mean, r_var = refine_steps(robot.mean, robot.var, s.overlap_substeps)
     p_mean, p_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
     if velocity_std > 0.0:
@@ -147,7 +150,7 @@ def _pointwise_sparse(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bas
     if s.pointwise_method == "table":
         table = p.table
     return sparse_pointwise(r_mean, r_var, p_mean, p_var, valid, p.robot_flex.shape[0], p.ped_flex.shape[0],
-                            contact_distance, s.pointwise_method, table, steps, window)
+                            contact_distance, s.pointwise_method, table, steps, window, rho_extra)
 
 
 def separate_risk(s: PlanSettings) -> bool:
@@ -156,13 +159,23 @@ def separate_risk(s: PlanSettings) -> bool:
     return s.risk_velocity_std > 0.0 or abs(s.risk_contact_distance - s.contact_distance) > 1e-12
 
 
+def radius_extra(s: PlanSettings, radius: Optional[torch.Tensor], valid: torch.Tensor) -> Optional[torch.Tensor]:
+    """Each person's addition to every contact distance ``(B, n)``: their own
+    radius ``radius (B, n)`` (metres, checked: ``validate.check_radius``) minus
+    the configured ``ped_radius`` the contact distances were built with, 0 for
+    pedestrians not ``valid``; None without radii (everybody ``ped_radius``)."""
+    if radius is None:
+        return None
+    return torch.where(valid, radius - s.ped_radius, torch.zeros_like(radius))
+
+
 def risk_window(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
-                window: int) -> torch.Tensor:
+                window: int, rho_extra: Optional[torch.Tensor] = None) -> torch.Tensor:
     """Per-step ``log(1 - P(contact))`` ``(B, L, n, K, H)`` of the first ``window``
     refined steps for the chance constraint: contact within
     ``risk_contact_distance``, pedestrian variances raised by ``risk_velocity_std``."""
     return _pointwise_sparse(p, s, robot, peds, valid, window, window, s.risk_contact_distance,
-                             s.risk_velocity_std)[1]
+                             s.risk_velocity_std, rho_extra)[1]
 
 
 def _pair_means(robot: Bases, peds: Bases) -> Tuple[torch.Tensor, torch.Tensor]:
@@ -170,20 +183,23 @@ def _pair_means(robot: Bases, peds: Bases) -> Tuple[torch.Tensor, torch.Tensor]:
 
 
 def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: Bases, valid: torch.Tensor,
-                        risk_steps: int) -> Tuple[torch.Tensor, torch.Tensor]:
+                        risk_steps: int, rho_extra: Optional[torch.Tensor] = None
+                        ) -> Tuple[torch.Tensor, torch.Tensor]:
     """``log Lambda`` ``(B, L, n, K)`` of every robot and pedestrian basis (0 for
     pedestrians not ``valid``) and the per-step ``log(1 - P(contact))`` of the
     first ``risk_steps`` steps ``(B, L, n, K, H)`` (``H = (risk_steps - 1)
     substeps + 1``, or 0; for overlap modes other than ``"pointwise"`` computed
-    by the pointwise method, which the others do not have per step)."""
+    by the pointwise method, which the others do not have per step). ``rho_extra
+    (B, n)``: each person's addition to the contact distances (``radius_extra``;
+    ``"paper-joint"`` has no contact distance: there it reaches the window only)."""
     h = 0 if risk_steps <= 0 else (risk_steps - 1) * s.overlap_substeps + 1
     if s.overlap == "pointwise":
         if h > 0 and separate_risk(s):
             lam = _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, 0,
-                                    s.contact_distance)[0]
-            return lam, risk_window(p, s, robot, peds, valid, h)
+                                    s.contact_distance, 0.0, rho_extra)[0]
+            return lam, risk_window(p, s, robot, peds, valid, h, rho_extra)
         return _pointwise_sparse(p, s, robot, peds, valid, robot.mean.shape[-2] * s.overlap_substeps, h,
-                                 s.contact_distance)
+                                 s.contact_distance, 0.0, rho_extra)
     vmask = valid.unsqueeze(1).unsqueeze(-1).to(robot.mean.dtype)  # shape: (B, 1, n, 1)
     rm, pmn = _pair_means(robot, peds)
     if s.overlap == "paper-joint":
@@ -194,19 +210,24 @@ def robot_crowd_overlap(p: PlannerParams, s: PlanSettings, robot: Bases, peds: B
         p_mean, p_var = refine_steps(peds.mean, peds.var, s.overlap_substeps)
         gap = safe_norm(r_mean.unsqueeze(2).unsqueeze(2) - p_mean.unsqueeze(1))
         var = r_var.unsqueeze(2).unsqueeze(2) + p_var.unsqueeze(1)
-        lam = log_noncollision_small_radius(gap, var, s.contact_distance).sum(-1)
+        extra: Optional[torch.Tensor] = None
+        if rho_extra is not None:
+            extra = rho_extra.unsqueeze(1).unsqueeze(-1).unsqueeze(-1)  # shape: (B, 1, n, 1, 1)
+        lam = log_noncollision_small_radius(gap, var, s.contact_distance, extra).sum(-1)
     else:
         raise ValueError("unknown overlap mode '" + s.overlap + "'")
     if h > 0:  # the other modes have no per-step values of their own: the window is always its own pass
-        contact = risk_window(p, s, robot, peds, valid, h)
+        contact = risk_window(p, s, robot, peds, valid, h, rho_extra)
     else:
         contact = torch.zeros(list(lam.shape) + [0], dtype=lam.dtype, device=lam.device)
     return lam * vmask, contact
 
 
-def crowd_crowd_overlap(p: PlannerParams, s: PlanSettings, peds: Bases) -> torch.Tensor:
+def crowd_crowd_overlap(p: PlannerParams, s: PlanSettings, peds: Bases, rho_extra: Optional[torch.Tensor] = None
+                        ) -> torch.Tensor:
     """Pedestrian-pedestrian ``log Lambda`` ``(B, n, K, n, K)`` (symmetric, dense;
-    for the ``"full"`` selection)."""
+    for the ``"full"`` selection); ``rho_extra (B, n)`` (``radius_extra``): the
+    contact distance of people ``i, j`` is ``ped_contact_distance + extra_i + extra_j``."""
     if s.overlap == "paper-joint":
         return log_overlap_paper_joint(peds.mean.unsqueeze(-3).unsqueeze(-3), peds.cov.unsqueeze(-3).unsqueeze(-3),
                                        peds.mean.unsqueeze(-5).unsqueeze(-5), peds.cov.unsqueeze(-5).unsqueeze(-5),
@@ -215,19 +236,25 @@ def crowd_crowd_overlap(p: PlannerParams, s: PlanSettings, peds: Bases) -> torch
     gap = safe_norm(f_mean.unsqueeze(-3).unsqueeze(-3) - f_mean.unsqueeze(-5).unsqueeze(-5))
     var = f_var.unsqueeze(-2).unsqueeze(-2) + f_var.unsqueeze(-4).unsqueeze(-4)
     rho = s.ped_contact_distance
+    extra: Optional[torch.Tensor] = None
+    if rho_extra is not None:
+        bsz = rho_extra.shape[0]
+        n = rho_extra.shape[1]
+        extra = rho_extra.reshape(bsz, n, 1, 1, 1, 1) + rho_extra.reshape(bsz, 1, 1, n, 1, 1)
     if s.overlap == "small-radius":
-        return log_noncollision_small_radius(gap, var, rho).sum(-1)
+        return log_noncollision_small_radius(gap, var, rho, extra).sum(-1)
     inv = 1.0 / torch.sqrt(var.clamp_min(eps(var.dtype)))
     table: Optional[torch.Tensor] = None
     if s.pointwise_method == "table":
         table = p.table
-    return _per_step(gap * inv, inv * rho, s.pointwise_method, table).sum(-1)
+    rho_t = inv * rho if extra is None else inv * (extra + rho)
+    return _per_step(gap * inv, rho_t, s.pointwise_method, table).sum(-1)
 
 
 def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor,
                 pm: torch.Tensor, noise: torch.Tensor, valid: torch.Tensor, goals: torch.Tensor,
                 log_prior: torch.Tensor, current: torch.Tensor, endpoint: torch.Tensor, with_evasive: bool,
-                interaction: bool) -> CoreTerms:
+                interaction: bool, rho_extra: Optional[torch.Tensor] = None) -> CoreTerms:
     """Robot bases, pedestrian bases (``pedestrian_inputs``' ``ph``, ``pm``, ``noise``,
     ``current``, ``endpoint``;
     from the proposer's ``goals (B, n, I, 2)``
@@ -236,12 +263,13 @@ def joint_terms(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: torch.T
     With ``horizon_risk_weight = gamma > 0`` the robot's log-weights gain
     ``gamma sum_i log sum_k w_ik Lambda_lik`` (unweighted ``Lambda``, the prior
     weights: ``select.marginal_per_robot``), so every selection, the soft plan and
-    training see the same reweighted robot prior."""
+    training see the same reweighted robot prior. ``rho_extra (B, n)``: each person's
+    addition to the contact distances (``radius_extra``), or None."""
     robot = robot_bases_all(p, s, rh, rg, with_evasive)
     peds = pedestrian_bases(p, s, ph, pm, noise, goals, log_prior, current, endpoint)
     num_regular = p.robot_speeds.shape[0] * p.robot_laterals.shape[0] * p.robot_flex.shape[0]
     if interaction:
-        lam, contact = robot_crowd_overlap(p, s, robot, peds, valid, s.safety_steps)
+        lam, contact = robot_crowd_overlap(p, s, robot, peds, valid, s.safety_steps, rho_extra)
         if s.horizon_risk_weight > 0.0:
             robot = Bases(robot.mean, robot.cov, robot.var,
                           robot.log_w + s.horizon_risk_weight

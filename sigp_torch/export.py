@@ -35,8 +35,10 @@ dtypes are converted)::
         robot_history,  # (m_r, 2) the robot's past positions, oldest first, dt apart; last row = now
         robot_goal,     # (2,)
         peds_history,   # (n, m, 2) pedestrians' past positions, last column = now; n = 0 allowed
-        peds_mask)      # (n, m) bool, True where observed (masked entries may hold anything, even NaN);
+        peds_mask,      # (n, m) bool, True where observed (masked entries may hold anything, even NaN);
                         # TorchScript: optional, default all observed
+        peds_radius)    # (n,) each person's body radius (m); TorchScript: optional (default: everybody
+                        # ped_radius); export/aoti: only in programs exported with --peds-radius
     # velocity (2,) m/s with |v| <= max_speed; robot_mean (T, 2) the chosen robot basis' mean;
     # robot_basis () int64 in [0, L); ped_bases (n,) int64 in [0, K), -1 for a pedestrian
     # never observed; score () log alpha of the chosen joint basis.
@@ -46,7 +48,8 @@ dtypes are converted)::
         robot_goal,     # (B, 2)
         peds_history,   # (B, n, m, 2), padded to the largest crowd
         peds_mask,      # (B, n, m) bool (or None)
-        agent_mask)     # (B, n) bool, False = padding (or None)
+        agent_mask,     # (B, n) bool, False = padding (or None)
+        peds_radius)    # (B, n) or None
     # the same outputs with a leading B (TorchScript only).
 
 The outputs equal ``SIGPPlanner.plan`` / ``plan_batch`` (``parity``; measured
@@ -84,7 +87,7 @@ from torch import nn
 from . import core, export_aoti, export_passes
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SIGPConfig
 from .robots import robot_command
-from .validate import _vals_str, check_tensors
+from .validate import _vals_str, check_radius, check_tensors
 
 FORMATS = ("torchscript", "export", "aoti")
 #: Selection modes the exported module supports, per format.
@@ -169,16 +172,17 @@ class _PlannerCore(nn.Module):
                                  self.safety_steps, self.max_collision_prob, self.risk_weights, self.traceable,
                                  self.risk_contact_distance, self.risk_velocity_std, self.escape_headings,
                                  self.escape_velocity, self.robot_retime_min, self.ped_track_noise,
-                                 self.ped_speed_ref, self.horizon_risk_weight)
+                                 self.ped_speed_ref, self.horizon_risk_weight, self.ped_radius)
 
-    def _plan(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> Out:
-        """The core's plan of checked ``(B, ...)`` inputs."""
+    def _plan(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor,
+              radius: Optional[torch.Tensor]) -> Out:
+        """The core's plan of checked ``(B, ...)`` inputs (``radius (B, n)`` or None)."""
         p = self._params()
         s = self._settings()
         ph, pm, noise, valid, current, endpoint = core.pedestrian_inputs(p, s, ph, pm)
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
         terms = core.joint_terms(p, s, rh, rg, ph, pm, noise, valid, goals, log_prior, current, endpoint, True,
-                                 True)
+                                 True, core.radius_extra(s, radius, valid))
         gen: Optional[torch.Generator] = None
         if s.selection == "sampled":
             # stateless: a generator seeded with ``seed`` on every call (the
@@ -210,20 +214,22 @@ class ScriptedPlanner(_PlannerCore):
         return out
 
     def forward(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
-                peds_mask: Optional[torch.Tensor] = None) -> Out:
-        """Plan one step in one scene: ``(m_r, 2), (2,), (n, m, 2), (n, m) bool`` ->
+                peds_mask: Optional[torch.Tensor] = None, peds_radius: Optional[torch.Tensor] = None) -> Out:
+        """Plan one step in one scene: ``(m_r, 2), (2,), (n, m, 2), (n, m) bool, (n,)`` ->
         velocity ``(2,)``, robot_mean ``(T, 2)``, robot_basis ``()``, ped_bases ``(n,)``, score ``()``,
         feasible ``()`` bool, risk ``()``."""
         if self.differentiable:
-            return self._one(self._planned(robot_history, robot_goal, peds_history, peds_mask, None, False))
-        return self._one(self._planned_no_grad(robot_history, robot_goal, peds_history, peds_mask, None, False))
+            return self._one(self._planned(robot_history, robot_goal, peds_history, peds_mask, None, False,
+                                           peds_radius))
+        return self._one(self._planned_no_grad(robot_history, robot_goal, peds_history, peds_mask, None, False,
+                                               peds_radius))
 
     def _planned_no_grad(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
-                         peds_mask: Optional[torch.Tensor], agent_mask: Optional[torch.Tensor], batched: bool
-                         ) -> Out:
+                         peds_mask: Optional[torch.Tensor], agent_mask: Optional[torch.Tensor], batched: bool,
+                         peds_radius: Optional[torch.Tensor]) -> Out:
         # a separate method: TorchScript fails on a ``with`` block after an early return
         with torch.no_grad():
-            out = self._planned(robot_history, robot_goal, peds_history, peds_mask, agent_mask, batched)
+            out = self._planned(robot_history, robot_goal, peds_history, peds_mask, agent_mask, batched, peds_radius)
         return out
 
     def _one(self, out: Out) -> Out:
@@ -231,12 +237,15 @@ class ScriptedPlanner(_PlannerCore):
         return vel[0], mean[0], l_idx[0], k_idx[0], score[0], feasible[0], risk[0]
 
     def _planned(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
-                 peds_mask: Optional[torch.Tensor], agent_mask: Optional[torch.Tensor], batched: bool) -> Out:
+                 peds_mask: Optional[torch.Tensor], agent_mask: Optional[torch.Tensor], batched: bool,
+                 peds_radius: Optional[torch.Tensor]) -> Out:
         # planned in the robot's local frame (origin subtracted in float64), the mean returned in the world's
         dtype = self.robot_hyper.dtype
-        rh, rg, ph, pm, _, origin = check_tensors(robot_history, robot_goal, peds_history, peds_mask, agent_mask,
-                                                  dtype, batched, True, self.history)
-        vel, mean, l_idx, k_idx, score, feasible, risk = self._checked_out(self._plan(rh, rg, ph, pm), rh, rg)
+        rh, rg, ph, pm, agents, origin = check_tensors(robot_history, robot_goal, peds_history, peds_mask,
+                                                       agent_mask, dtype, batched, True, self.history)
+        radius = check_radius(peds_radius, agents, dtype, batched)
+        vel, mean, l_idx, k_idx, score, feasible, risk = self._checked_out(self._plan(rh, rg, ph, pm, radius), rh,
+                                                                           rg)
         mean = (mean.to(torch.float64) + origin.unsqueeze(1)).to(dtype)
         return vel, mean, l_idx, k_idx, score, feasible, risk
 
@@ -251,12 +260,14 @@ class ScriptedPlanner(_PlannerCore):
 
     @torch.jit.export
     def plan_batch(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
-                   peds_mask: Optional[torch.Tensor] = None, agent_mask: Optional[torch.Tensor] = None) -> Out:
+                   peds_mask: Optional[torch.Tensor] = None, agent_mask: Optional[torch.Tensor] = None,
+                   peds_radius: Optional[torch.Tensor] = None) -> Out:
         """``B`` scenes padded to ``n`` pedestrians: ``(B, m_r, 2), (B, 2), (B, n, m, 2),
-        (B, n, m) bool, (B, n) bool`` -> the outputs of ``forward`` with a leading ``B``."""
+        (B, n, m) bool, (B, n) bool, (B, n)`` -> the outputs of ``forward`` with a leading ``B``."""
         if self.differentiable:
-            return self._planned(robot_history, robot_goal, peds_history, peds_mask, agent_mask, True)
-        return self._planned_no_grad(robot_history, robot_goal, peds_history, peds_mask, agent_mask, True)
+            return self._planned(robot_history, robot_goal, peds_history, peds_mask, agent_mask, True, peds_radius)
+        return self._planned_no_grad(robot_history, robot_goal, peds_history, peds_mask, agent_mask, True,
+                                     peds_radius)
 
 
 class ExportPlanner(_PlannerCore):
@@ -274,7 +285,8 @@ class ExportPlanner(_PlannerCore):
     names the argument but not the pedestrian or step (an exported graph
     cannot format tensor values into a message); shapes and dtypes by the
     program's input checks (torch.export's own messages). ``peds_mask`` is
-    required; there is no ``plan_batch``. The planning itself is the core's,
+    required; ``peds_radius`` ``(n,)`` is a fifth input only in programs
+    exported with ``peds_radius=True``; there is no ``plan_batch``. The planning itself is the core's,
     run with ``PlanSettings.traceable`` (no Python branch on tensor values).
     """
 
@@ -282,7 +294,7 @@ class ExportPlanner(_PlannerCore):
         super().__init__(planner, "export")
 
     def forward(self, robot_history: torch.Tensor, robot_goal: torch.Tensor, peds_history: torch.Tensor,
-                peds_mask: torch.Tensor) -> Out:
+                peds_mask: torch.Tensor, peds_radius: Optional[torch.Tensor] = None) -> Out:
         dtype = self.robot_hyper.dtype
         torch._assert_async(torch.isfinite(robot_history).all(), "robot_history: a step is not finite")
         torch._assert_async(torch.isfinite(robot_goal).all(), "robot_goal: is not finite")
@@ -303,7 +315,12 @@ class ExportPlanner(_PlannerCore):
         ph = (peds_history.index_select(1, keep).to(torch.float64) - origin).to(dtype).unsqueeze(0)
         pm = peds_mask.index_select(1, keep).unsqueeze(0)
         ph = torch.where(pm.unsqueeze(-1), ph, torch.zeros_like(ph))
-        vel, mean, l_idx, k_idx, score, feasible, risk = self._plan(rh, rg, ph, pm)
+        radius: Optional[torch.Tensor] = None
+        if peds_radius is not None:
+            torch._assert_async((torch.isfinite(peds_radius) & (peds_radius >= 0.0)).all(),
+                                "peds_radius: a radius is not finite or negative")
+            radius = peds_radius.to(dtype).unsqueeze(0)
+        vel, mean, l_idx, k_idx, score, feasible, risk = self._plan(rh, rg, ph, pm, radius)
         mean = (mean.to(torch.float64) + origin).to(dtype)
         torch._assert_async(torch.isfinite(vel).all() & torch.isfinite(mean).all() & torch.isfinite(score).all(),
                             "plan produced a non-finite velocity, robot_mean or score (please report this scene)")
@@ -330,26 +347,32 @@ def export_torchscript(planner):
     return torch.jit.script(module)
 
 
-def _export_example(planner, n: int = 3) -> Tuple[torch.Tensor, ...]:
+def _export_example(planner, n: int = 3, peds_radius: bool = False) -> Tuple[torch.Tensor, ...]:
     cfg = planner.config
     from .scenes import random_scene
 
     rh, rg, ph, pm = random_scene(n, cfg.history, cfg.dt, seed=0, dtype=cfg.torch_dtype)
+    if peds_radius:
+        return rh[-cfg.history:], rg, ph, pm, torch.full([n], cfg.ped_radius, dtype=cfg.torch_dtype)
     return rh[-cfg.history:], rg, ph, pm
 
 
-def export_program(planner, max_peds: int = 4096, optimise: bool = True):
+def export_program(planner, max_peds: int = 4096, optimise: bool = True, peds_radius: bool = False):
     """``torch.export.export`` of the planner (``torch.export.ExportedProgram``),
     ``n`` in ``[0, max_peds]`` dynamic; ``optimise``: with the exact graph passes
-    of ``export_passes`` (constants folded, no-ops and duplicates removed)."""
+    of ``export_passes`` (constants folded, no-ops and duplicates removed);
+    ``peds_radius``: the program takes each person's radius ``(n,)`` as a fifth
+    input (else everybody has ``config.ped_radius``)."""
     _check_planner(planner)
     cfg = planner.config
     module = ExportPlanner(planner).eval()
-    ex = _export_example(planner)
+    ex = _export_example(planner, peds_radius=peds_radius)
     n = torch.export.Dim("n", min=0, max=max_peds)
     m = torch.export.Dim("m", min=cfg.history, max=4096)
     m_r = torch.export.Dim("m_r", min=cfg.robot_history, max=4096)
     dyn = {"robot_history": {0: m_r}, "robot_goal": None, "peds_history": {0: n, 1: m}, "peds_mask": {0: n, 1: m}}
+    if peds_radius:
+        dyn["peds_radius"] = {0: n}
     with torch.no_grad():
         try:
             program = torch.export.export(module, ex, dynamic_shapes=dyn, strict=False)
@@ -358,29 +381,31 @@ def export_program(planner, max_peds: int = 4096, optimise: bool = True):
         return export_passes.optimise(program) if optimise else program
 
 
-def compile_package(planner, path: str, max_peds: int = 4096) -> str:
-    """Compile ``planner`` into the AOTInductor package ``path`` (returned; ``export_aoti``)."""
+def compile_package(planner, path: str, max_peds: int = 4096, peds_radius: bool = False) -> str:
+    """Compile ``planner`` into the AOTInductor package ``path`` (returned; ``export_aoti``;
+    ``peds_radius``: as ``export_program``)."""
     if planner.config.selection != "star":
         raise ExportError(f"selection '{planner.config.selection}' cannot be exported with --format aoti "
                           f"(supported: star); re-export with --selection star")
     missing = export_aoti.compiler_missing()
     if missing is not None:
         raise ExportError(missing)
-    program = export_program(planner, max_peds=max_peds)
+    program = export_program(planner, max_peds=max_peds, peds_radius=peds_radius)
     try:
         return export_aoti.compile_program(program, path)
     except Exception as err:  # noqa: BLE001 - re-raised with context
         raise ExportError(f"AOTInductor failed to compile the planner ({type(err).__name__}): {err}") from err
 
 
-def save(planner, path: str, fmt: str = "torchscript") -> None:
-    """Export ``planner`` to ``path`` in format ``fmt``."""
+def save(planner, path: str, fmt: str = "torchscript", peds_radius: bool = False) -> None:
+    """Export ``planner`` to ``path`` in format ``fmt`` (``peds_radius``: the ``export`` and
+    ``aoti`` programs take each person's radius as a fifth input; TorchScript always may)."""
     if fmt == "torchscript":
         torch.jit.save(export_torchscript(planner), path)
     elif fmt == "export":
-        torch.export.save(export_program(planner), path)
+        torch.export.save(export_program(planner, peds_radius=peds_radius), path)
     elif fmt == "aoti":
-        compile_package(planner, path)
+        compile_package(planner, path, peds_radius=peds_radius)
     else:
         raise ExportError(f"unknown format {fmt!r} (valid: {', '.join(FORMATS)})")
 
@@ -435,7 +460,7 @@ def cmd_export(args) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             path = args.out or os.path.join(tmp, "planner." + ("pt" if args.format == "torchscript" else "pt2"))
             t0 = time.perf_counter()
-            save(planner, path, args.format)
+            save(planner, path, args.format, peds_radius=args.peds_radius)
             cfg = planner.config
             print(f"exported ({args.format}) to {path} in {time.perf_counter() - t0:.1f} s "
                   f"[robot {planner.profile.name}: radius {cfg.robot_radius} m, max speed {cfg.max_speed} m/s, "
@@ -447,7 +472,8 @@ def cmd_export(args) -> int:
             module = load(path)
             log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
             res = parity(planner, module, args.parity, seed=args.seed, max_n=args.max_peds,
-                         fixed_history=args.format != "torchscript", progress=log)
+                         fixed_history=args.format != "torchscript", progress=log,
+                         peds_radius=args.peds_radius)
     except ExportError as err:
         raise ValueError(str(err)) from None
     finally:

@@ -71,14 +71,16 @@ def _close(a: torch.Tensor, b: torch.Tensor, rtol: float) -> Tuple[bool, float]:
 
 
 def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, rtol: float = 1e-5,
-           fixed_history: bool = False, progress=None, min_n: int = 0) -> Dict:
+           fixed_history: bool = False, progress=None, min_n: int = 0, peds_radius: bool = False) -> Dict:
     """Compare ``module`` (exported) with ``planner.plan`` on random scenes.
 
     Returns a dict: scenes, mismatches (list of descriptions, first 10),
     max relative errors of velocity / robot_mean / score / risk (and of the
     robot profile's ``command`` where both have one), ok. With
     ``fixed_history`` the histories have at least ``history`` /
-    ``robot_history`` steps (what ``torch.export`` programs accept).
+    ``robot_history`` steps (what ``torch.export`` programs accept). With
+    ``peds_radius`` every person gets a radius drawn in [0.2, 0.5] m, given to
+    both (a program exported with ``peds_radius=True``; TorchScript takes them always).
     """
     cfg = planner.config
     gen = torch.Generator().manual_seed(seed)
@@ -94,12 +96,17 @@ def parity(planner, module, scenes: int = 1000, seed: int = 0, max_n: int = 40, 
             kw = {"m": cfg.history + int(torch.randint(0, 3, (1,), generator=gen)),
                   "m_r": cfg.robot_history + int(torch.randint(0, 3, (1,), generator=gen))}
         rh, rg, ph, pm = parity_scene(gen, n, cfg.torch_dtype, cfg.history, dt=cfg.dt, **kw)
+        args = (rh, rg, ph, pm)
+        radius = None
+        if peds_radius:
+            radius = (torch.rand(n, generator=gen, dtype=torch.float64) * 0.3 + 0.2).to(cfg.torch_dtype)
+            args = (rh, rg, ph, pm, radius)
         if cfg.selection == "sampled":
             planner._generator.manual_seed(cfg.seed)  # the exported module is stateless
         t0 = time.perf_counter()
-        ref = planner.plan(rh, rg, ph, pm)
+        ref = planner.plan(rh, rg, ph, pm, peds_radius=radius)
         t1 = time.perf_counter()
-        vel, mean, l_idx, k_idx, score, feasible, risk = module(rh, rg, ph, pm)
+        vel, mean, l_idx, k_idx, score, feasible, risk = module(*args)
         t2 = time.perf_counter()
         eager_s.append(t1 - t0)
         mod_s.append(t2 - t1)

@@ -69,8 +69,9 @@ class PlanSettings(NamedTuple):
     contact distance and velocity error (``SIGPConfig``; when they equal
     ``contact_distance`` and 0 its window comes with the overlap);
     ``escape_headings``, ``escape_velocity`` (m/s): the straight-line fallbacks;
-    ``robot_retime_min``, ``ped_track_noise``, ``ped_speed_ref``, ``horizon_risk_weight``: those
-    ``SIGPConfig`` fields.
+    ``robot_retime_min``, ``ped_track_noise``, ``ped_speed_ref``, ``horizon_risk_weight``,
+    ``ped_radius``: those ``SIGPConfig`` fields (``ped_radius``: the radius of a person whose
+    own is not given, ``core.radius_extra``).
     """
 
     dt: float
@@ -104,6 +105,7 @@ class PlanSettings(NamedTuple):
     ped_track_noise: float
     ped_speed_ref: float
     horizon_risk_weight: float
+    ped_radius: float
 
 
 def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
@@ -119,4 +121,5 @@ def settings_from_config(cfg, traceable: bool = False) -> PlanSettings:
                         float(cfg.max_collision_prob), str(cfg.risk_weights), bool(traceable),
                         float(cfg.risk_contact_distance), float(cfg.risk_velocity_std), int(cfg.escape_headings),
                         float(cfg.escape_speed) * float(cfg.max_speed), float(cfg.robot_retime_min),
-                        float(cfg.ped_track_noise), float(cfg.ped_speed_ref), float(cfg.horizon_risk_weight))
+                        float(cfg.ped_track_noise), float(cfg.ped_speed_ref), float(cfg.horizon_risk_weight),
+                        float(cfg.ped_radius))

@@ -20,7 +20,7 @@ from .numerics import inv_softplus
 from .overlap import noncollision_table
 from .robots import config_for_robot, load_robot_profile, profile_command
 from .select import coordinate_ascent, enumerate_full, star_pick
-from .validate import check_scene
+from .validate import check_peds_radius, check_scene
 
 
 @dataclass
@@ -223,17 +223,21 @@ class SIGPPlanner(nn.Module):
         valid = torch.ones(peds.mean.shape[:2], dtype=torch.bool, device=peds.mean.device)
         return core.robot_crowd_overlap(self.params(), self.settings(), robot, peds, valid, 0)[0]
 
-    def log_lambda_peds(self, peds: Bases) -> torch.Tensor:
-        """Pedestrian-pedestrian log-overlaps ``(B, n, K, n, K)`` (symmetric)."""
-        return core.crowd_crowd_overlap(self.params(), self.settings(), peds)
+    def log_lambda_peds(self, peds: Bases, radius: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """Pedestrian-pedestrian log-overlaps ``(B, n, K, n, K)`` (symmetric); ``radius
+        (B, n)``: each person's radius (default: ``config.ped_radius``)."""
+        s = self.settings()
+        extra = None if radius is None else core.radius_extra(s, radius, torch.ones_like(radius, dtype=torch.bool))
+        return core.crowd_crowd_overlap(self.params(), s, peds, extra)
 
     def terms(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor,
               with_evasive: bool = True, interaction: bool = True, valid: Optional[torch.Tensor] = None,
-              risk: bool = True) -> CoreTerms:
+              risk: bool = True, radius: Optional[torch.Tensor] = None) -> CoreTerms:
         """The core's terms for checked inputs (``check_scene``): bases, weighted
         log-overlaps and (``risk``) the contact probabilities of the safety
         window. ``valid (B, n)`` restricts the pedestrians (default: every
-        observed one)."""
+        observed one); ``radius (B, n)``: each person's body radius (m, checked:
+        ``check_peds_radius``; default: ``config.ped_radius`` for everybody)."""
         p, s = self.params(), self.settings()
         if not risk:
             s = s._replace(safety_steps=0)
@@ -241,7 +245,7 @@ class SIGPPlanner(nn.Module):
         goals, log_prior = self.proposer(ph, pm, current, endpoint)
         use = observed if valid is None else observed & valid
         return core.joint_terms(p, s, rh, rg, ph, pm, noise, use, goals, log_prior, current, endpoint, with_evasive,
-                                interaction)
+                                interaction, core.radius_extra(s, radius, use))
 
     def joint_terms(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor
                     ) -> Tuple[Bases, Bases, torch.Tensor, torch.Tensor]:
@@ -270,7 +274,7 @@ class SIGPPlanner(nn.Module):
 
     @torch.no_grad()
     def plan(self, robot_history, robot_goal, peds_history, peds_mask=None, robot_heading=None,
-             history_dt: Optional[float] = None) -> PlanOutput:
+             history_dt: Optional[float] = None, peds_radius=None) -> PlanOutput:
         """Plan one step in one scene.
 
         Args:
@@ -284,19 +288,23 @@ class SIGPPlanner(nn.Module):
                 from ``for_robot``; default: the direction of its last move).
             history_dt: the spacing (s) of the histories given, if known: a
                 warning when it differs from ``config.dt`` by more than 10%.
+            peds_radius: ``(n,)`` each person's body radius (m), or one number
+                for everybody (default: ``config.ped_radius``): every contact
+                distance with person ``i`` is ``robot_radius + peds_radius[i]
+                + margin``.
 
         Returns:
             ``PlanOutput`` without batch dims. Runs without gradients; see
             ``soft_plan`` for the differentiable plan.
         """
         out = self.plan_batch(robot_history, robot_goal, peds_history, peds_mask, _batched=False,
-                              history_dt=history_dt, robot_heading=robot_heading)
+                              history_dt=history_dt, robot_heading=robot_heading, peds_radius=peds_radius)
         return out.squeeze0()
 
     @torch.no_grad()
     def plan_batch(self, robot_history, robot_goal, peds_history, peds_mask=None, agent_mask=None,
                    _batched: bool = True, history_dt: Optional[float] = None,
-                   robot_heading=None) -> PlanOutput:
+                   robot_heading=None, peds_radius=None) -> PlanOutput:
         """Plan one step in each of ``B`` scenes padded to ``n`` pedestrians.
 
         Args:
@@ -307,6 +315,7 @@ class SIGPPlanner(nn.Module):
                 differs from ``config.dt`` by more than 10% (the planner reads
                 the steps as ``config.dt`` apart: resample, e.g. ``TrackBuffer``).
             robot_heading: ``(B,)`` rad, a unicycle robot's headings (see ``plan``).
+            peds_radius: ``(B, n)`` each person's body radius (m; see ``plan``).
 
         Returns:
             ``PlanOutput`` with a leading ``B`` dim; method is the
@@ -315,10 +324,11 @@ class SIGPPlanner(nn.Module):
         """
         start = time.perf_counter()
         _check_spacing(history_dt, self.config.dt)
-        rh, rg, ph, pm, _, origin = check_scene(robot_history, robot_goal, peds_history, peds_mask,
-                                                self.config.torch_dtype, batched=_batched, agent_mask=agent_mask,
-                                                local=True, history=self.config.history)
-        out = self._plan_checked(rh, rg, ph, pm)
+        rh, rg, ph, pm, agents, origin = check_scene(robot_history, robot_goal, peds_history, peds_mask,
+                                                     self.config.torch_dtype, batched=_batched,
+                                                     agent_mask=agent_mask, local=True, history=self.config.history)
+        radius = check_peds_radius(peds_radius, agents, self.config.torch_dtype, _batched)
+        out = self._plan_checked(rh, rg, ph, pm, radius)
         if getattr(self, "profile", None) is not None:  # from the checked, local-frame history
             heading = None if robot_heading is None else \
                 torch.as_tensor(robot_heading, dtype=rh.dtype).reshape(rh.shape[0])
@@ -328,8 +338,8 @@ class SIGPPlanner(nn.Module):
         out.seconds = time.perf_counter() - start
         return out
 
-    def soft_plan(self, robot_history, robot_goal, peds_history, peds_mask=None, temperature: float = 1.0
-                  ) -> PlanOutput:
+    def soft_plan(self, robot_history, robot_goal, peds_history, peds_mask=None, temperature: float = 1.0,
+                  peds_radius=None) -> PlanOutput:
         """The differentiable plan of one scene.
 
         ``velocity`` is the first-step velocity expected under the star
@@ -338,25 +348,28 @@ class SIGPPlanner(nn.Module):
         tensor and every parameter; it tends to ``plan()``'s velocity as
         ``temperature -> 0``. ``score`` and ``log_normaliser`` are the tempered
         mixture's log-normaliser; the other fields describe the most likely basis.
+        ``peds_radius``: as in ``plan`` (differentiable too).
         """
         if not temperature > 0:
             raise ValueError(f"temperature: must be > 0, got {temperature!r}")
-        rh, rg, ph, pm, _, origin = check_scene(robot_history, robot_goal, peds_history, peds_mask,
-                                                self.config.torch_dtype, batched=False, local=True,
-                                                history=self.config.history)
+        rh, rg, ph, pm, agents, origin = check_scene(robot_history, robot_goal, peds_history, peds_mask,
+                                                     self.config.torch_dtype, batched=False, local=True,
+                                                     history=self.config.history)
         s = self.settings()
-        terms = self.terms(rh, rg, ph, pm)
+        terms = self.terms(rh, rg, ph, pm, radius=check_peds_radius(peds_radius, agents, self.config.torch_dtype))
         vel, log_norm, log_p = core.soft_select(s, rh, terms, float(temperature))
         hard = core.select_plan(s._replace(selection="star"), rh, terms, None)
         return PlanOutput(vel, _to_world(hard[1], origin), hard[2], hard[3], hard[4], log_norm, log_norm,
                           "soft-star", feasible=hard[7], risk=hard[8], origin=origin).squeeze0()
 
-    def _plan_checked(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor) -> PlanOutput:
+    def _plan_checked(self, rh: torch.Tensor, rg: torch.Tensor, ph: torch.Tensor, pm: torch.Tensor,
+                      radius: Optional[torch.Tensor] = None) -> PlanOutput:
         cfg = self.config
         s = self.settings()
-        terms = self.terms(rh, rg, ph, pm)
+        terms = self.terms(rh, rg, ph, pm, radius=radius)
         if cfg.selection == "full":
-            vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk, methods = self._select_full(s, rh, terms)
+            vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk, methods = self._select_full(s, rh, terms,
+                                                                                                    radius)
         else:
             vel, mean, var, l_idx, k_idx, score, log_z, feasible, risk = core.select_plan(s, rh, terms,
                                                                                           self._generator)
@@ -370,13 +383,13 @@ class SIGPPlanner(nn.Module):
         uniq = sorted(set(methods))
         return PlanOutput(vel, mean, var, l_idx, k_idx, score, log_z, ",".join(uniq), feasible=feasible, risk=risk)
 
-    def _select_full(self, s: PlanSettings, rh: torch.Tensor, terms: CoreTerms):
+    def _select_full(self, s: PlanSettings, rh: torch.Tensor, terms: CoreTerms, radius: Optional[torch.Tensor]):
         """Selection with the pedestrian-pedestrian terms (exact enumeration when
         small, coordinate ascent from the star solution otherwise), over the
         robot bases the chance constraint allows."""
         cfg = self.config
         peds, log_lam, valid = terms.peds, terms.log_lambda, terms.valid
-        lam_pp = cfg.interaction_weight * self.log_lambda_peds(peds)  # shape: (B, n, K, n, K)
+        lam_pp = cfg.interaction_weight * self.log_lambda_peds(peds, radius)  # shape: (B, n, K, n, K)
         fs = core.feasible_star(s, terms)
         lw = fs.restricted_log_w
         l_star, k_star, _ = star_pick(torch.where(fs.allowed, fs.per_robot, torch.full_like(lw, -1e30)),

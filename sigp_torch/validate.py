@@ -51,6 +51,44 @@ def check_scene(robot_history, robot_goal, peds_history, peds_mask, dtype: torch
                          dtype, batched, local, history)
 
 
+def check_peds_radius(peds_radius, agents: torch.Tensor, dtype: torch.dtype, batched: bool = False
+                      ) -> Optional[torch.Tensor]:
+    """Convert and validate each person's body radius (``check_radius``); a Python
+    number or a 0-dim tensor is everybody's."""
+    if peds_radius is None:
+        return None
+    return check_radius(_as_tensor(peds_radius, "peds_radius"), agents, dtype, batched)
+
+
+def check_radius(radius: Optional[torch.Tensor], agents: torch.Tensor, dtype: torch.dtype, batched: bool
+                 ) -> Optional[torch.Tensor]:
+    """The scriptable check of each person's body radius (metres): ``radius``
+    ``(B, n)`` (``(n,)`` unbatched; a 0-dim tensor: everybody's) against the
+    pedestrians ``agents (B, n)`` of ``check_tensors``. Returns ``(B, n)`` in
+    ``dtype`` (0 for padding), or None for None; a ``ValueError`` names the
+    scene and pedestrian of a radius that is not finite or negative."""
+    if radius is None:
+        return None
+    if radius.dtype == torch.bool or radius.is_complex():
+        raise ValueError("peds_radius: expected real numbers (metres), got dtype " + _dtype_str(radius.dtype))
+    r = radius.to(torch.float64)
+    bsz = agents.shape[0]
+    n = agents.shape[1]
+    if r.dim() == 0:
+        r = r.expand(bsz, n)
+    elif not batched:
+        r = r.unsqueeze(0)
+    if r.dim() != 2 or r.shape[0] != bsz or r.shape[1] != n:
+        raise ValueError("peds_radius: expected shape " + _shape_str([bsz, n] if batched else [n])
+                         + " (one radius per pedestrian), got " + _shape_str(radius.shape))
+    bad = agents & ~(torch.isfinite(r) & (r >= 0.0))
+    if bool(bad.any()):
+        ix = _first_bad(bad)
+        raise ValueError("peds_radius: " + ("scene " + str(ix[0]) + ", " if batched else "") + "pedestrian "
+                         + str(ix[1]) + " is " + str(float(r[ix[0], ix[1]])) + "; expected a finite radius >= 0 (m)")
+    return torch.where(agents, r, torch.zeros_like(r)).to(dtype)
+
+
 def _shape_str(shape: List[int]) -> str:
     if len(shape) == 1:
         return "(" + str(shape[0]) + ",)"

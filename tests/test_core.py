@@ -169,10 +169,11 @@ def _cluster(gen, shape, dtype):
 @pytest.mark.parametrize("method", ["exact", "table"])
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_sparse_pointwise_sums_and_window_equal_the_dense_formula(method, dtype):
-    """``overlap.sparse_pointwise`` (culled coarse to fine) against every pair and step
+    """``overlap_sparse.sparse_pointwise`` (culled coarse to fine) against every pair and step
     evaluated densely: the sums over ``steps`` and the per-step window, several
     flexibility scales on both sides, unobserved pedestrians 0; gradients too."""
-    from sigp_torch.overlap import log_noncollision, sparse_pointwise
+    from sigp_torch.overlap import log_noncollision
+    from sigp_torch.overlap_sparse import sparse_pointwise
 
     gen = torch.Generator().manual_seed(11)
     s_r, s_p, li, ii, b, n, rho = 2, 3, 5, 4, 2, 6, 0.85

@@ -400,7 +400,10 @@ def read_scene_txt(path: Path):
     n, m = int(next(it)), int(next(it))
     rows = [[float(next(it)) for _ in range(3)] for _ in range(n * m)]
     t = torch.tensor(rows, dtype=torch.float64).reshape(n, m, 3)
-    return rh, rg, t[..., :2].float(), t[..., 2] != 0
+    radius = None
+    if next(it, None) == "peds_radius":
+        radius = torch.tensor([float(next(it)) for _ in range(n)])
+    return rh, rg, t[..., :2].float(), t[..., 2] != 0, radius
 
 
 @pytest.fixture(scope="module")
@@ -433,7 +436,7 @@ def test_cpp_loader_matches_python(cpp_tools, tmp_path, artifacts, planner, scri
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     got = {line.split()[0]: line.split()[1:] for line in proc.stdout.splitlines() if line.strip()}
-    rh, rg, ph, pm = read_scene_txt(scene)
+    rh, rg, ph, pm, _ = read_scene_txt(scene)
     ref = planner.plan(rh, rg, ph, pm)
     vel, _, l_idx, k_idx, score, feasible, risk = scripted(rh, rg, ph, pm)
     assert torch.equal(vel, ref.velocity)
@@ -450,6 +453,19 @@ def test_cpp_loader_matches_python(cpp_tools, tmp_path, artifacts, planner, scri
     proc = subprocess.run([str(build / "plan_scene"), str(artifacts / "planner.pt"), str(bad)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "peds_history: pedestrian 0, step 3 is not finite" in proc.stderr
+    # each person's radius, as an optional fifth input
+    sized = tmp_path / "sized.txt"
+    sized.write_text(scene.read_text() + "\npeds_radius 0.9 0.9 0.9 0.3\n")
+    proc = subprocess.run([str(build / "plan_scene"), str(artifacts / "planner.pt"), str(sized)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    got = {line.split()[0]: line.split()[1:] for line in proc.stdout.splitlines() if line.strip()}
+    rh, rg, ph, pm, radius = read_scene_txt(sized)
+    ref_r = planner.plan(rh, rg, ph, pm, peds_radius=radius)
+    assert abs(float(ref_r.score) - float(ref.score)) > 1e-3  # the radii changed the plan's score
+    assert torch.allclose(torch.tensor([float(v) for v in got["velocity"]]), ref_r.velocity, rtol=1e-6, atol=1e-7)
+    assert abs(float(got["score"][0]) - float(ref_r.score)) <= 1e-6 * max(1.0, abs(float(ref_r.score)))
+    assert int(got["robot_basis"][0]) == int(ref_r.robot_basis)
 
 
 def test_cli_export_takes_config_overrides(tmp_path, capsys):

@@ -28,5 +28,8 @@ def add_parsers(subparsers) -> None:
                         help="check the exported module against SIGPPlanner.plan on N random scenes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the parity scenes")
     parser.add_argument("--max-peds", dest="max_peds", type=int, default=40, help="parity scenes: n in [0, max]")
+    parser.add_argument("--peds-radius", dest="peds_radius", action="store_true",
+                        help="export/aoti: the program takes each person's radius (n,) as a fifth input "
+                             "(TorchScript always accepts it); --parity then draws radii too")
     parser.add_argument("--json", action="store_true", help="print the parity result as JSON")
     parser.set_defaults(func=export.cmd_export)

@@ -73,6 +73,9 @@ def _add_run_args(p: argparse.ArgumentParser, *, demo: bool) -> None:
                         "default: heuristic priors")
     p.add_argument("--sigp", action="append", metavar="KEY=VALUE",
                    help="SIGPConfig override (YAML value), repeatable, e.g. --sigp num_samples=500")
+    p.add_argument("--uniform-radius", action="store_true",
+                   help="sIGP planners assume every person has the scenario's human radius "
+                        "(default: each person's own radius, as observed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -161,6 +164,7 @@ def _run(
     animate_dir: Optional[str] = None,
     tracks_dir: Optional[str] = None,
     stop: Any = None,
+    uniform_radius: bool = False,
 ) -> int:
     from ..sim.controllers import planner_names
     from ..sim.harness import run_benchmark, summarise
@@ -194,6 +198,8 @@ def _run(
         options["sigp_overrides"] = sigp_overrides
     if checkpoint:
         options["checkpoint"] = checkpoint
+    if uniform_radius:
+        options["peds_radius"] = False
     from ..output_paths import OutputPathError, check_output_dir, check_output_file
     from ..sim.harness import BenchmarkInterrupted
     from ..sim.interrupt import paired_results, partial_fields, partial_note, unpaired_indices
@@ -344,6 +350,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         data_dir=args.data_dir,
         max_steps=args.max_steps,
         progress=not args.no_progress,
+        uniform_radius=args.uniform_radius,
     )
 
 
@@ -385,6 +392,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         data_dir=None,
         max_steps=args.max_steps,
         progress=not args.no_progress,
+        uniform_radius=args.uniform_radius,
     )
 
 

@@ -262,6 +262,9 @@ class SIGPController:
     with it on that robot side; every field of ``overrides`` and of the variant
     keeps its value over both. ``predict-then-act`` keeps
     its single constant-velocity basis per person (the decoupled baseline).
+    ``peds_radius`` (default): the planner is given each person's own radius
+    (``Observation.peds_radius``, as CrowdNav's observable state has it); False:
+    everybody has the scenario's ``human_radius``.
     """
 
     def __init__(
@@ -270,12 +273,14 @@ class SIGPController:
         overrides: Optional[dict[str, Any]] = None,
         checkpoint: Optional[str] = None,
         name: Optional[str] = None,
+        peds_radius: bool = True,
     ) -> None:
         if variant not in SIGP_VARIANTS:
             raise ValueError(f"unknown sIGP variant {variant!r}; valid: {', '.join(SIGP_VARIANTS)}")
         self.variant = variant
         self.name = name or variant
         self.overrides = dict(overrides or {})
+        self.peds_radius = bool(peds_radius)
         self.SIGPPlanner, self.SIGPConfig = _import_sigp()
         known = {f.name for f in dataclasses.fields(self.SIGPConfig)}
         unknown = sorted(set(self.overrides) - known)
@@ -339,8 +344,9 @@ class SIGPController:
         goal = torch.as_tensor(obs.robot_goal, dtype=dt)
         ph = torch.as_tensor(obs.peds_history, dtype=dt).reshape(-1, m, 2)
         pm = torch.as_tensor(obs.peds_mask, dtype=torch.bool).reshape(-1, m)
+        radius = torch.as_tensor(obs.peds_radius, dtype=dt).reshape(-1) if self.peds_radius else None
         with torch.no_grad():
-            out = self.planner.plan(rh, goal, ph, pm)
+            out = self.planner.plan(rh, goal, ph, pm, peds_radius=radius)
         v = out.velocity.detach().to("cpu", torch.float64).numpy().reshape(2)
         mean = getattr(out, "robot_mean", None)
         var = getattr(out, "robot_var", None)
@@ -371,12 +377,14 @@ def planner_names() -> list[str]:
 
 
 def make_controller(
-    name: str, *, sigp_overrides: Optional[dict[str, Any]] = None, checkpoint: Optional[str] = None
+    name: str, *, sigp_overrides: Optional[dict[str, Any]] = None, checkpoint: Optional[str] = None,
+    peds_radius: bool = True,
 ) -> Any:
     """Build a controller by name (see :data:`PLANNERS`). ``sigp_overrides``
-    (SIGPConfig fields) and ``checkpoint`` apply to the sIGP planners only."""
+    (SIGPConfig fields), ``checkpoint`` and ``peds_radius`` (``SIGPController``)
+    apply to the sIGP planners only."""
     if name not in PLANNERS:
         raise ValueError(f"unknown planner {name!r}; valid: {', '.join(PLANNERS)}")
     if name in SIGP_VARIANTS:
-        return PLANNERS[name](overrides=sigp_overrides, checkpoint=checkpoint)
+        return PLANNERS[name](overrides=sigp_overrides, checkpoint=checkpoint, peds_radius=peds_radius)
     return PLANNERS[name]()

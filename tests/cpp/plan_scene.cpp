@@ -8,6 +8,7 @@
 //   robot_history M   then M rows "x y"
 //   robot_goal x y
 //   peds N M          then N * M rows "x y observed" (observed: 0 or 1)
+//   peds_radius r_0 ... r_{N-1}   optional: each person's body radius (m)
 //
 // Output (one "key values..." line each, %.9g):
 //   velocity vx vy
@@ -42,6 +43,8 @@ class Tokens {
       while (ls >> tok) toks_.push_back(tok);
     }
   }
+
+  bool done() const { return pos_ >= toks_.size(); }
 
   std::string word() {
     if (pos_ >= toks_.size()) throw std::runtime_error("scene file ends early");
@@ -111,7 +114,14 @@ int main(int argc, char** argv) {
     torch::jit::script::Module planner = torch::jit::load(argv[1]);
     planner.eval();
     torch::NoGradGuard no_grad;
-    const auto out = planner.forward({robot_history, robot_goal, peds_history, peds_mask}).toTuple();
+    std::vector<torch::jit::IValue> inputs{robot_history, robot_goal, peds_history, peds_mask};
+    if (!in.done()) {
+      in.expect("peds_radius");
+      auto radius = torch::empty({n}, torch::kFloat32);
+      for (int64_t i = 0; i < n; ++i) radius[i] = static_cast<float>(in.number());
+      inputs.push_back(radius);
+    }
+    const auto out = planner.forward(inputs).toTuple();
     const auto& el = out->elements();
     const auto velocity = el.at(0).toTensor();
     const int64_t robot_basis = el.at(2).toTensor().item<int64_t>();
