@@ -14,7 +14,7 @@ plan costs less than in any other format (``sigp benchmark``'s
 
     runner = torch._inductor.aoti_load_package("planner_aoti.pt2")
     velocity, robot_mean, robot_basis, ped_bases, score, feasible, risk = runner(
-        robot_history, robot_goal, peds_history, peds_mask)
+        robot_history, robot_goal, peds_history, peds_mask)   # + peds_radius (n,) if compiled with it
 
 (the calling convention and limits of the ``export`` format: star selection,
 ``m >= history``, ``m_r >= robot_history``, a required ``peds_mask``, the

@@ -70,22 +70,27 @@ def check_radius(radius: Optional[torch.Tensor], agents: torch.Tensor, dtype: to
     if radius is None:
         return None
     if radius.dtype == torch.bool or radius.is_complex():
-        raise ValueError("peds_radius: expected real numbers (metres), got dtype " + _dtype_str(radius.dtype))
+        raise ValueError("peds_radius: expected real numbers, got dtype " + _dtype_str(radius.dtype))
     r = radius.to(torch.float64)
     bsz = agents.shape[0]
     n = agents.shape[1]
     if r.dim() == 0:
+        if not bool(torch.isfinite(r.to(dtype)) & (r >= 0.0)):
+            raise ValueError("peds_radius: " + str(float(r)) + " is not a finite radius >= 0 (m) in "
+                             + _dtype_str(dtype))
         r = r.expand(bsz, n)
     elif not batched:
         r = r.unsqueeze(0)
     if r.dim() != 2 or r.shape[0] != bsz or r.shape[1] != n:
         raise ValueError("peds_radius: expected shape " + _shape_str([bsz, n] if batched else [n])
                          + " (one radius per pedestrian), got " + _shape_str(radius.shape))
-    bad = agents & ~(torch.isfinite(r) & (r >= 0.0))
+    bad = agents & ~(torch.isfinite(r.to(dtype)) & (r >= 0.0))  # finite in the planner's dtype too
     if bool(bad.any()):
         ix = _first_bad(bad)
         raise ValueError("peds_radius: " + ("scene " + str(ix[0]) + ", " if batched else "") + "pedestrian "
-                         + str(ix[1]) + " is " + str(float(r[ix[0], ix[1]])) + "; expected a finite radius >= 0 (m)")
+                         + str(ix[1]) + " is " + str(float(r[ix[0], ix[1]])) + "; expected a finite radius >= 0 (m)"
+                         + (" in " + _dtype_str(dtype) if bool(torch.isfinite(r[ix[0], ix[1]]) & (r[ix[0], ix[1]] >= 0.0))
+                            else ""))
     return torch.where(agents, r, torch.zeros_like(r)).to(dtype)
 
 

@@ -13,6 +13,8 @@
 * bad radii: a one-line error naming the argument, scene and pedestrian;
 * the simulator's controller hands the planner the observed radii.
 """
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -49,9 +51,9 @@ def _scene(n, seed, dtype=torch.float64):
 
 
 @pytest.mark.parametrize("method", ["exact", "table"])
-def test_sparse_pointwise_per_pedestrian_distance_equals_the_dense_formula(method):
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_sparse_pointwise_per_pedestrian_distance_equals_the_dense_formula(method, dtype):
     gen = torch.Generator().manual_seed(5)
-    dtype = torch.float64
     s_r, s_p, li, ii, b, n, rho = 2, 3, 4, 3, 2, 5, 0.6
     t = torch.arange(12, dtype=dtype).view(12, 1) * 0.4
     r_int = (torch.rand(b, li, 1, 2, generator=gen, dtype=dtype) - 0.5) + (torch.rand(b, li, 1, 2, generator=gen,
@@ -77,8 +79,9 @@ def test_sparse_pointwise_per_pedestrian_distance_equals_the_dense_formula(metho
             ref[bi, :, i] = log_noncollision(gap, r_var[bi, :, None] + p_var[bi, i][None],
                                              rho + float(extra[bi, i].detach()), method, table)
     assert float((ref < -1e-3).sum()) > 50  # contact within reach was present
-    assert torch.allclose(lam, ref.sum(-1), rtol=1e-10, atol=1e-12)
-    assert torch.allclose(win, ref[..., :5], rtol=1e-10, atol=1e-12)
+    tol = {"rtol": 1e-10, "atol": 1e-12} if dtype == torch.float64 else {"rtol": 1e-5, "atol": 1e-5}
+    assert torch.allclose(lam, ref.sum(-1), **tol)
+    assert torch.allclose(win, ref[..., :5], **tol)
     # the distances differ per person: with everybody at rho the result is another one
     lam0 = sparse_pointwise(r_mean, r_var, p_mean, p_var, valid, s_r, s_p, rho, method, table, 12, 5)[0]
     assert float((lam0.detach() - lam.detach()).abs().max()) > 0.1
@@ -181,6 +184,40 @@ def test_the_configured_radius_given_explicitly_is_the_plan_without_radii_bit_fo
         assert torch.equal(a.velocity, b.velocity) and torch.equal(a.score, b.score) and torch.equal(a.risk, b.risk)
 
 
+def test_parity_and_a_loaded_program_with_radii(tmp_path):
+    """``parity(peds_radius=True)`` draws radii for both sides; a saved five-input
+    program loads (``export.load``) and plans as the eager planner does."""
+    planner = SIGPPlanner(SIGPConfig(dtype="float64"))
+    res = E.parity(planner, E.export_torchscript(planner), 6, seed=3, max_n=8, peds_radius=True)
+    assert res["ok"] and res["mismatching"] == 0
+    path = tmp_path / "planner.pt2"
+    E.save(planner, str(path), "export", peds_radius=True)
+    mod = E.load(str(path))
+    rh, rg, ph, pm, radii = _scene(5, seed=9)
+    want = planner.plan(rh, rg, ph, pm, peds_radius=radii)
+    got = mod(rh, rg, ph, pm, radii)
+    assert _same((got[0], got[4]), (want.velocity, want.score))
+
+
+def test_sigp_simulate_uniform_radius_reaches_the_controller(monkeypatch):
+    from sigp_torch.cli import main
+    from sigp_torch.sim import harness
+
+    built = []
+    real = harness.make_controller
+
+    def spy(name, **kw):
+        built.append(kw.get("peds_radius", True))
+        return real(name, **kw)
+
+    monkeypatch.setattr(harness, "make_controller", spy)
+    for flag, want in ((["--uniform-radius"], False), ([], True)):
+        built.clear()
+        assert main(["simulate", "--scenario", "crowdnav_pp", "--planner", "sigp", "--episodes", "1",
+                     "--max-steps", "2", "--no-progress", *flag]) == 0
+        assert built and all(b is want for b in built)
+
+
 def test_a_larger_person_is_given_a_wider_berth():
     """A person standing 0.75 m beside the straight path: at 0.2 m the straight line
     is safe; at 0.6 m its contact risk is higher and the robot takes another basis."""
@@ -219,6 +256,7 @@ def test_soft_plan_is_differentiable_in_the_radii():
 
 
 @pytest.mark.parametrize("radius, message", [
+    ([0.3, 1e39, 0.3], "peds_radius: pedestrian 1 is 1e+39; expected a finite radius >= 0 (m) in torch.float32"),
     ([0.3, float("nan"), 0.3], "peds_radius: pedestrian 1 is nan; expected a finite radius >= 0 (m)"),
     ([0.3, 0.3, -0.1], "peds_radius: pedestrian 2 is -0.1; expected a finite radius >= 0 (m)"),
     ([0.3, 0.3], "peds_radius: expected shape (3,) (one radius per pedestrian), got (2,)"),
@@ -231,7 +269,10 @@ def test_bad_radii_are_one_line_errors_naming_the_pedestrian(radius, message):
         planner.plan(rh, rg, ph, pm, peds_radius=radius)
     assert str(err.value) == message
     script = E.export_torchscript(planner)
-    with pytest.raises(Exception, match="peds_radius: "):
+    # TorchScript prints floats with 17 digits: the value is matched loosely there
+    head, sep, tail = message.partition(" is ")
+    pattern = re.escape(head) + r" is [^;]+" + re.escape(tail[tail.index(";"):]) if ";" in tail else re.escape(message)
+    with pytest.raises(Exception, match=pattern):
         script(rh, rg, ph, pm, torch.tensor(radius, dtype=torch.float64 if not isinstance(radius[0], bool)
                                             else torch.bool))
 

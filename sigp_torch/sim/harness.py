@@ -232,7 +232,7 @@ def run_benchmark(
     """Run every planner on the same ``episodes`` seeded episodes.
 
     ``planner_options`` go to :func:`make_controller` (``sigp_overrides``,
-    ``checkpoint``). Controllers are built first (in this process), so a
+    ``checkpoint``, ``peds_radius``). Controllers are built first (in this process), so a
     planner that cannot be built stops the run before any episode. With
     ``workers > 1`` episodes run in ``spawn``-ed processes (one torch thread
     each). ``controllers`` may pass ready-made controller objects by name
