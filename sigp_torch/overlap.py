@@ -253,7 +253,8 @@ def log_noncollision_small_radius(gap: torch.Tensor, var: torch.Tensor, radius: 
     rho = torch.full_like(v, radius)
     if extra is not None:
         rho = rho + extra
-    log_p = 2.0 * torch.log(rho.clamp_min(tiny(v.dtype)))  # rho = 0: P = 0 with a zero (not NaN) gradient - torch.log(2.0 * v) - 0.5 * gap * gap / v
+    # rho = 0: P = 0 with a zero (not NaN) gradient
+    log_p = 2.0 * torch.log(rho.clamp_min(tiny(v.dtype))) - torch.log(2.0 * v) - 0.5 * gap * gap / v
     p = torch.exp(log_p.clamp_max(0.0))
     return torch.log1p(-p.clamp_max(1.0)).clamp_min(_floor())
 

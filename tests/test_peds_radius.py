@@ -26,14 +26,6 @@ from sigp_torch.overlap_sparse import sparse_pointwise
 from sigp_torch.validate import check_scene
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def _scene(n, seed, dtype=torch.float64):
     """A crowd of ``n`` around the robot's straight path to its goal (contact within reach)."""
     gen = torch.Generator().manual_seed(seed)
