@@ -11,6 +11,10 @@ observations of every id and resamples them::
     peds_history, peds_mask, ids = buf.scene(now)
     out = planner.plan(robot_history, goal, peds_history, peds_mask)
 
+A tracker that also measures people's sizes passes ``radii`` to ``update``;
+``buf.radius(ids, default)`` gives each id's latest radius for
+``plan(..., peds_radius=...)``.
+
 At each query time ``now - (history - 1 - j) * dt`` a person's position is the
 linear interpolation of the two observations around it, when they are at most
 ``max_gap`` seconds apart; an exact observation is used as is
@@ -62,6 +66,7 @@ class TrackBuffer:
         self._times: Dict[Hashable, List[float]] = {}
         self._xy: Dict[Hashable, List[Tuple[float, float]]] = {}
         self._order: List[Hashable] = []  # ids in order of first appearance
+        self._radius: Dict[Hashable, float] = {}  # the latest radius each id was reported with
         self.last_time: Optional[float] = None
 
     @property
@@ -69,10 +74,12 @@ class TrackBuffer:
         """Seconds between the oldest and the newest query time."""
         return (self.history - 1) * self.dt
 
-    def update(self, t: float, ids: Sequence[Hashable], positions) -> None:
+    def update(self, t: float, ids: Sequence[Hashable], positions, radii=None) -> None:
         """Add one tracker message: time ``t`` (s, strictly after the previous
         update's), ``ids`` (``k`` distinct hashable ids) and ``positions`` ``(k, 2)``
-        (m). An id missing from a message is simply not observed at ``t``."""
+        (m). An id missing from a message is simply not observed at ``t``.
+        ``radii`` ``(k,)`` (m, optional): each id's body radius as measured now
+        (``radius`` reads the latest)."""
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
             raise ValueError(f"TrackBuffer.update: t must be a finite number of seconds, got {t!r}")
         t = float(t)
@@ -96,6 +103,18 @@ class TrackBuffer:
             i = int(torch.nonzero(bad)[0])
             raise ValueError(f"TrackBuffer.update: position of id {ids[i]!r} at t={t!r} is not finite "
                              f"({pos[i].tolist()}); leave the id out of the message instead")
+        rad: Optional[List[float]] = None
+        if radii is not None:
+            r = torch.as_tensor(radii, dtype=torch.float64).reshape(-1)
+            if r.shape[0] != len(ids):
+                raise ValueError(f"TrackBuffer.update: radii must have shape ({len(ids)},) for {len(ids)} ids, "
+                                 f"got {tuple(torch.as_tensor(radii).shape)}")
+            bad = ~(torch.isfinite(r) & (r >= 0))
+            if bool(bad.any()):
+                i = int(torch.nonzero(bad)[0])
+                raise ValueError(f"TrackBuffer.update: radius of id {ids[i]!r} at t={t!r} is {float(r[i])!r}; "
+                                 f"expected a finite radius >= 0 (m)")
+            rad = r.tolist()
         for i, pid in enumerate(ids):
             if pid not in self._times:
                 self._times[pid] = []
@@ -103,6 +122,8 @@ class TrackBuffer:
                 self._order.append(pid)
             self._times[pid].append(t)
             self._xy[pid].append((float(pos[i, 0]), float(pos[i, 1])))
+            if rad is not None:
+                self._radius[pid] = rad[i]
         self.last_time = t
         self._forget(t - self.window - self.max_gap)
 
@@ -116,6 +137,7 @@ class TrackBuffer:
                 del self._xy[pid][:cut]
             if ts[-1] < before:
                 del self._times[pid], self._xy[pid]
+                self._radius.pop(pid, None)
                 self._order.remove(pid)
 
     def scene(self, now: Optional[float] = None) -> Tuple[torch.Tensor, torch.Tensor, List[Hashable]]:
@@ -146,3 +168,8 @@ class TrackBuffer:
         hist = torch.from_numpy(np.asarray(rows, dtype=np.float64).reshape(len(ids), m, 2)).to(self.dtype)
         mask = torch.from_numpy(np.asarray(masks, dtype=bool).reshape(len(ids), m))
         return hist, mask, ids
+
+    def radius(self, ids: Sequence[Hashable], default: float) -> torch.Tensor:
+        """``(n,)``: the latest radius (m) reported for each of ``ids`` (``scene``'s),
+        ``default`` (e.g. ``SIGPConfig.ped_radius``) for an id never reported with one."""
+        return torch.tensor([self._radius.get(pid, float(default)) for pid in ids], dtype=self.dtype)

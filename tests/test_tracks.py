@@ -155,3 +155,36 @@ def test_the_planner_takes_the_buffers_scene():
     assert out.ped_bases.shape == (len(ids),) and bool(torch.isfinite(out.velocity).all())
     empty = TrackBuffer().scene()
     assert empty[0].shape == (0, 8, 2) and empty[1].shape == (0, 8) and empty[2] == []
+
+
+def test_radii_follow_their_ids_to_the_planner():
+    """``update(..., radii)`` keeps each id's latest radius; ``radius(ids, default)`` gives
+    them in ``scene``'s order (the default for an id never reported with one), and a
+    forgotten id's radius goes with it; the planner takes them as ``peds_radius``."""
+    cfg = SIGPConfig()
+    buf = TrackBuffer(dt=cfg.dt, history=cfg.history)
+    buf.update(0.0, ["a", "b"], [[1.0, 2.0], [3.0, 1.0]], radii=[0.25, 0.4])
+    buf.update(0.4, ["a", "b", "c"], [[1.2, 2.0], [3.0, 1.4], [0.0, 5.0]])  # no radii in this message
+    buf.update(0.8, ["b"], [[3.0, 1.8]], radii=[0.45])
+    hist, mask, ids = buf.scene()
+    assert ids == ["a", "b", "c"]
+    assert buf.radius(ids, default=0.3).tolist() == [0.25, 0.45, 0.3]
+    out = SIGPPlanner(cfg).plan(torch.tensor([[0.0, 0.0]]), torch.tensor([0.0, 6.0]), hist, mask,
+                                peds_radius=buf.radius(ids, cfg.ped_radius))
+    assert bool(torch.isfinite(out.velocity).all())
+    buf.update(20.0, ["d"], [[0.0, 0.0]], radii=[0.2])  # a, b and c are forgotten
+    assert buf.scene()[2] == ["d"] and buf.radius(["d", "b"], 0.3).tolist() == [0.2, 0.3]
+
+
+@pytest.mark.parametrize("radii, needle", [
+    ([0.3, float("nan")], "radius of id 2 at t=2.0 is nan"),
+    ([0.3, -0.1], "radius of id 2 at t=2.0 is -0.1"),
+    ([0.3], r"radii must have shape \(2,\)"),
+])
+def test_bad_radii_are_refused_and_leave_the_buffer_unchanged(radii, needle):
+    buf = TrackBuffer()
+    buf.update(1.0, [1], [[0.0, 0.0]], radii=[0.35])
+    with pytest.raises(ValueError, match=needle) as err:
+        buf.update(2.0, [1, 2], [[0.1, 0.0], [1.0, 1.0]], radii=radii)
+    assert "\n" not in str(err.value)
+    assert buf.last_time == 1.0 and buf.scene()[2] == [1] and buf.radius([1], 0.3).tolist() == [0.35]
