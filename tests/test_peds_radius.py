@@ -109,6 +109,32 @@ def test_terms_with_radii_equal_person_by_person_the_configured_radius(overlap, 
     assert float((t0.log_free - t.log_free).abs().max()) > 1e-3  # the radii changed something
 
 
+def test_small_radius_terms_with_radii_equal_the_closed_form_by_hand():
+    """The small-radius overlap with radii against ``log(1 - min(rho^2 / (2 v) exp(-d^2 / (2 v)), 1))``
+    written out in numpy over the refined steps (``pi rho^2 N(d; 0, v I)``; floored at -100)."""
+    from sigp_torch.overlap import refine_steps
+
+    cfg = SIGPConfig(dtype="float64", overlap="small-radius", horizon_risk_weight=0.0, overlap_substeps=2)
+    rh, rg, ph, pm, radii = _scene(4, seed=6)
+    planner = SIGPPlanner(cfg)
+    t = _terms(planner, rh, rg, ph, pm, radii)
+    r_mean, r_var = (x.numpy() for x in refine_steps(t.robot.mean, t.robot.var, 2))
+    p_mean, p_var = (x.numpy() for x in refine_steps(t.peds.mean, t.peds.var, 2))
+    nreg = t.num_regular
+    near = 0.0
+    for i in range(4):
+        rho = cfg.robot_radius + float(radii[i]) + cfg.safety_margin
+        d2 = ((r_mean[0, :nreg, None] - p_mean[0, i][None]) ** 2).sum(-1)  # (L, K, T')
+        v = r_var[0, :nreg, None] + p_var[0, i][None]
+        prob = np.minimum(rho ** 2 / (2 * v) * np.exp(-d2 / (2 * v)), 1.0)
+        with np.errstate(divide="ignore"):  # certain contact: log 0, floored below
+            want = np.maximum(np.log1p(-prob), -100.0).sum(-1) * cfg.interaction_weight
+        got = t.log_lambda[0, :nreg, i].numpy()
+        near = max(near, float(np.abs(want).max()))
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    assert near > 1e-3  # contact within reach
+
+
 def test_crowd_crowd_terms_with_radii_use_the_sum_of_the_two_radii():
     cfg = SIGPConfig(dtype="float64", selection="full")
     rh, rg, ph, pm, radii = _scene(4, seed=8)
