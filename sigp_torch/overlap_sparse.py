@@ -103,7 +103,8 @@ def sparse_pointwise(r_mean: torch.Tensor, r_var: torch.Tensor, p_mean: torch.Te
     b0 = c0[:, 0]
     t0 = c0[:, 2]
     bt0 = b0 * t + t0  # shape: (Q0,) row of (B, T')
-    bnt0 = (b0 * n + c0[:, 1]) * t + t0  # shape: (Q0,) row of (B, n, T')
+    bn0 = b0 * n + c0[:, 1]  # shape: (Q0,) row of (B, n)
+    bnt0 = bn0 * t + t0  # shape: (Q0,) row of (B, n, T')
     out0 = b0 * (l_all * n * k_all) + c0[:, 1] * k_all  # shape: (Q0,) offset of (b, :, i, :) in (B, L, n, K)
     # 2. each robot intention's mean against the pedestrian's box
     r_pts = rm_d.reshape(bsz * t, li, 2).index_select(0, bt0)  # shape: (Q0, Li, 2)
@@ -111,7 +112,7 @@ def sparse_pointwise(r_mean: torch.Tensor, r_var: torch.Tensor, p_mean: torch.Te
                      p_hi.reshape(-1, 2).index_select(0, bnt0).unsqueeze(1), r_pts, r_pts)  # shape: (Q0, Li)
     ex1: Optional[torch.Tensor] = None
     if rho_extra is not None:
-        ex1 = rho_extra.reshape(-1).index_select(0, b0 * n + c0[:, 1])  # shape: (Q0,)
+        ex1 = rho_extra.reshape(-1).index_select(0, bn0)  # shape: (Q0,)
     lim1 = _limit2(rho, reach, rv_max.reshape(bsz * t, li).index_select(0, bt0)
                    + pv_box.reshape(-1).index_select(0, bnt0).unsqueeze(1),
                    None if ex1 is None else ex1.detach().unsqueeze(1))

@@ -105,10 +105,11 @@ class TrackBuffer:
                              f"({pos[i].tolist()}); leave the id out of the message instead")
         rad: Optional[List[float]] = None
         if radii is not None:
-            r = torch.as_tensor(radii, dtype=torch.float64).reshape(-1)
+            given = torch.as_tensor(radii, dtype=torch.float64)
+            r = given.reshape(-1)
             if r.shape[0] != len(ids):
                 raise ValueError(f"TrackBuffer.update: radii must have shape ({len(ids)},) for {len(ids)} ids, "
-                                 f"got {tuple(torch.as_tensor(radii).shape)}")
+                                 f"got {tuple(given.shape)}")
             bad = ~(torch.isfinite(r) & (r >= 0))
             if bool(bad.any()):
                 i = int(torch.nonzero(bad)[0])

@@ -60,6 +60,11 @@ def check_peds_radius(peds_radius, agents: torch.Tensor, dtype: torch.dtype, bat
     return check_radius(_as_tensor(peds_radius, "peds_radius"), agents, dtype, batched)
 
 
+def _radius_ok(r: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """Where the float64 radii ``r`` are >= 0 and finite in ``dtype`` (so in float64 too)."""
+    return torch.isfinite(r.to(dtype)) & (r >= 0.0)
+
+
 def check_radius(radius: Optional[torch.Tensor], agents: torch.Tensor, dtype: torch.dtype, batched: bool
                  ) -> Optional[torch.Tensor]:
     """The scriptable check of each person's body radius (metres): ``radius``
@@ -75,7 +80,7 @@ def check_radius(radius: Optional[torch.Tensor], agents: torch.Tensor, dtype: to
     bsz = agents.shape[0]
     n = agents.shape[1]
     if r.dim() == 0:
-        if not bool(torch.isfinite(r.to(dtype)) & (r >= 0.0)):
+        if not bool(_radius_ok(r, dtype)):
             raise ValueError("peds_radius: " + str(float(r)) + " is not a finite radius >= 0 (m) in "
                              + _dtype_str(dtype))
         r = r.expand(bsz, n)
@@ -84,13 +89,14 @@ def check_radius(radius: Optional[torch.Tensor], agents: torch.Tensor, dtype: to
     if r.dim() != 2 or r.shape[0] != bsz or r.shape[1] != n:
         raise ValueError("peds_radius: expected shape " + _shape_str([bsz, n] if batched else [n])
                          + " (one radius per pedestrian), got " + _shape_str(radius.shape))
-    bad = agents & ~(torch.isfinite(r.to(dtype)) & (r >= 0.0))  # finite in the planner's dtype too
+    bad = agents & ~_radius_ok(r, dtype)
     if bool(bad.any()):
         ix = _first_bad(bad)
+        val = r[ix[0], ix[1]]
+        # a radius fine in float64 is bad only in the planner's dtype: say which
         raise ValueError("peds_radius: " + ("scene " + str(ix[0]) + ", " if batched else "") + "pedestrian "
-                         + str(ix[1]) + " is " + str(float(r[ix[0], ix[1]])) + "; expected a finite radius >= 0 (m)"
-                         + (" in " + _dtype_str(dtype) if bool(torch.isfinite(r[ix[0], ix[1]]) & (r[ix[0], ix[1]] >= 0.0))
-                            else ""))
+                         + str(ix[1]) + " is " + str(float(val)) + "; expected a finite radius >= 0 (m)"
+                         + (" in " + _dtype_str(dtype) if bool(_radius_ok(val, torch.float64)) else ""))
     return torch.where(agents, r, torch.zeros_like(r)).to(dtype)
 
 
