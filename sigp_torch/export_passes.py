@@ -24,6 +24,13 @@ the nodes whose result is known at export:
     parameters are thereby baked in: the buffers stay in the program (to be
     read), but writing one of the loaded module's buffers no longer changes
     every value derived from it; re-export instead.
+``fold_branches``
+    the same inside the branches of a ``torch.cond`` (the program has one:
+    the kept goal-frame robot bases or the robot's conditioning,
+    ``robot_frame._traced_frame_bases``): a branch node that reads only
+    operands the program knows and literals is evaluated once, and its value
+    becomes a program constant passed to the ``cond`` as one more operand (a
+    branch may hold no tensor of its own, or the program does not serialise).
 ``drop_noops``
     ``_assert_tensor_metadata`` (a dtype/device check of an intermediate
     that the program's input checks already imply), ``alias`` and ``to``
@@ -34,6 +41,8 @@ the nodes whose result is known at export:
 ``merge_duplicates``
     a pure node repeated with the same arguments is computed once.
 
+``drop_noops`` and ``merge_duplicates`` also run inside the branches.
+
 All are exact: ``tests/test_export_passes.py`` checks the optimised program
 bit-for-bit against the unoptimised one and against ``SIGPPlanner.plan``.
 
@@ -42,10 +51,12 @@ One more step happens when a program is *loaded* for running in Python
 module's graph calls each ATen operator through its ``OpOverload`` object,
 whose ``__call__`` is a Python frame in front of the dispatcher entry it
 holds; ``direct_module`` binds every such node to that entry (a C-level
-``functools.partial`` of ``OpOverload._op``), so the same kernels run in the
-same order with about 1 us less per node. The saved program is unchanged
+``functools.partial`` of ``OpOverload._op``), in the graph and in its
+branches, so the same kernels run in the same order with about 1 us less per
+node. The saved program is unchanged
 (a standard ``ExportedProgram``); only the in-memory module differs.
 """
+import copy
 import functools
 import operator
 from typing import Dict, List, Set
@@ -144,26 +155,114 @@ def fold_constants(ep: ExportedProgram) -> ExportedProgram:
     return _rebuild(ep, specs[:at] + new_specs + specs[at:], constants)
 
 
+def _known_inputs(ep: ExportedProgram, placeholders: List[Node]) -> Dict[Node, object]:
+    """The values of the program's parameter, buffer and constant inputs, by placeholder."""
+    values: Dict[Node, object] = {}
+    for spec, node in zip(ep.graph_signature.input_specs, placeholders):
+        if spec.kind in (InputKind.PARAMETER, InputKind.BUFFER):
+            values[node] = ep.state_dict[spec.target] if spec.target in ep.state_dict else ep.constants[spec.target]
+        elif spec.kind == InputKind.CONSTANT_TENSOR:
+            values[node] = ep.constants[spec.target]
+    return values
+
+
+def fold_branches(ep: ExportedProgram) -> ExportedProgram:
+    """``ep`` with the input-independent nodes of its ``torch.cond`` branches
+    evaluated, as ``fold_constants`` does for the graph: a branch node that reads
+    only operands the program knows (its parameters, buffers and constants) and
+    literals is computed once, and its value becomes a constant of the program
+    passed to the ``cond`` as one more operand (a branch may hold no tensor of
+    its own: the program would not serialise); both branches take the new
+    operand, the one that does not read it ignores it. Rewrites ``ep``'s graph
+    in place: use only the returned program."""
+    gm = ep.graph_module
+    graph = gm.graph
+    specs = list(ep.graph_signature.input_specs)
+    placeholders = [n for n in graph.nodes if n.op == "placeholder"]
+    known = _known_inputs(ep, placeholders)
+    first_input = next(n for s, n in zip(specs, placeholders) if s.kind == InputKind.USER_INPUT)
+    at = specs.index(next(s for s in specs if s.kind == InputKind.USER_INPUT))
+    constants = dict(ep.constants)
+    new_specs: List[InputSpec] = []
+    conds = [n for n in graph.nodes if n.op == "call_function" and n.target is torch.ops.higher_order.cond]
+    for cond in conds:
+        pred, true_attr, false_attr, operands = cond.args
+        branches = [getattr(gm, true_attr.target), getattr(gm, false_attr.target)]
+        added: List[Node] = []
+        for b, branch in enumerate(branches):
+            bgraph = branch.graph
+            bph = [n for n in bgraph.nodes if n.op == "placeholder"]
+            values: Dict[Node, object] = {p: known[o] for p, o in zip(bph, operands) if o in known}
+            for node in bgraph.nodes:
+                if node.op == "call_function" and _pure(node) and all(i in values for i in node.all_input_nodes):
+                    args = torch.fx.node.map_arg(node.args, lambda a: values[a])
+                    kwargs = torch.fx.node.map_arg(node.kwargs, lambda a: values[a])
+                    with torch.no_grad():
+                        values[node] = node.target(*args, **kwargs)
+            fold = [n for n in bgraph.nodes if n in values and n.op == "call_function"
+                    and isinstance(values[n], torch.Tensor) and values[n].is_contiguous()
+                    and not any(u.op == "output" for u in n.users)
+                    and any(u not in values for u in n.users)]
+            for n in fold:
+                name = f"folded_branch_{len(new_specs)}"
+                with graph.inserting_before(first_input):
+                    ph = graph.placeholder(name)
+                ph.meta.update(n.meta)
+                constants[name] = values[n].detach().clone()
+                new_specs.append(InputSpec(kind=InputKind.CONSTANT_TENSOR, arg=TensorArgument(name=ph.name),
+                                           target=name))
+                added.append(ph)
+                for other, br in enumerate(branches):  # one more operand for both branches, in order
+                    last = [m for m in br.graph.nodes if m.op == "placeholder"][-1]
+                    with br.graph.inserting_after(last):
+                        bp = br.graph.placeholder(name)
+                    bp.meta.update(n.meta)
+                    if other == b:
+                        n.replace_all_uses_with(bp)
+            for n in reversed(list(bgraph.nodes)):
+                if n in values and n.op == "call_function" and not n.users:
+                    bgraph.erase_node(n)
+        if added:
+            cond.args = (pred, true_attr, false_attr, tuple(operands) + tuple(added))
+    _recompile_branches(ep)
+    return _rebuild(ep, specs[:at] + new_specs + specs[at:], constants)
+
+
+def _graphs(ep: ExportedProgram) -> List[torch.fx.Graph]:
+    """The program's graph and the graphs of its ``torch.cond`` branches."""
+    gm = ep.graph_module
+    return [gm.graph] + [getattr(gm, n.args[i].target).graph for n in gm.graph.nodes
+                         if n.op == "call_function" and n.target is torch.ops.higher_order.cond for i in (1, 2)]
+
+
 def drop_noops(ep: ExportedProgram) -> ExportedProgram:
     """``ep`` without nodes that return their input or only check metadata
-    (see the module doc). Rewrites ``ep``'s graph in place."""
-    graph = ep.graph_module.graph
-    for n in list(graph.nodes):
-        if n.op != "call_function":
-            continue
-        if n.target is _aten._assert_tensor_metadata.default and not n.users:
-            graph.erase_node(n)
-            continue
-        src = n.args[0] if n.args else None
-        if not isinstance(src, Node) or any(u.op == "output" for u in n.users):
-            continue
-        same = n.target is _aten.alias.default
-        if n.target is _aten.to.dtype and len(n.args) == 2 and not n.kwargs:
-            same = isinstance(src.meta.get("val"), torch.Tensor) and src.meta["val"].dtype == n.args[1]
-        if same:
-            n.replace_all_uses_with(src)
-            graph.erase_node(n)
+    (see the module doc), in the graph and in its branches. Rewrites ``ep``'s
+    graph in place."""
+    for graph in _graphs(ep):
+        for n in list(graph.nodes):
+            if n.op != "call_function":
+                continue
+            if n.target is _aten._assert_tensor_metadata.default and not n.users:
+                graph.erase_node(n)
+                continue
+            src = n.args[0] if n.args else None
+            if not isinstance(src, Node) or any(u.op == "output" for u in n.users):
+                continue
+            same = n.target is _aten.alias.default
+            if n.target is _aten.to.dtype and len(n.args) == 2 and not n.kwargs:
+                same = isinstance(src.meta.get("val"), torch.Tensor) and src.meta["val"].dtype == n.args[1]
+            if same:
+                n.replace_all_uses_with(src)
+                graph.erase_node(n)
+    _recompile_branches(ep)
     return _rebuild(ep, list(ep.graph_signature.input_specs), dict(ep.constants))
+
+
+def _recompile_branches(ep: ExportedProgram) -> None:
+    for graph in _graphs(ep)[1:]:
+        graph.lint()
+        graph.owning_module.recompile()
 
 
 def _key(node: Node):
@@ -183,21 +282,23 @@ def merge_duplicates(ep: ExportedProgram) -> ExportedProgram:
     arguments, e.g. one ``unsqueeze`` written twice) computed once. Only in a
     graph without in-place operations (where two equal views are the same
     value). Rewrites ``ep``'s graph in place."""
-    graph = ep.graph_module.graph
-    mutating = [n for n in graph.nodes if n.op == "call_function" and isinstance(n.target, torch._ops.OpOverload)
-                and n.target._schema.is_mutable]
+    graphs = _graphs(ep)
+    mutating = [n for g in graphs for n in g.nodes if n.op == "call_function"
+                and isinstance(n.target, torch._ops.OpOverload) and n.target._schema.is_mutable]
     if mutating:
         return ep
-    seen: Dict = {}
-    for n in list(graph.nodes):
-        if not _pure(n):  # higher-order operators (torch.cond) are not pure here
-            continue
-        key = _key(n)
-        if key in seen:
-            n.replace_all_uses_with(seen[key])
-            graph.erase_node(n)
-        else:
-            seen[key] = n
+    for graph in graphs:
+        seen: Dict = {}
+        for n in list(graph.nodes):
+            if not _pure(n):  # higher-order operators (torch.cond) are not pure here
+                continue
+            key = _key(n)
+            if key in seen:
+                n.replace_all_uses_with(seen[key])
+                graph.erase_node(n)
+            else:
+                seen[key] = n
+    _recompile_branches(ep)
     return _rebuild(ep, list(ep.graph_signature.input_specs), dict(ep.constants))
 
 
@@ -231,24 +332,31 @@ def drop_nonzero_bounds(ep: ExportedProgram) -> ExportedProgram:
 
 def optimise(ep: ExportedProgram) -> ExportedProgram:
     """Every pass of this module; values unchanged."""
-    return merge_duplicates(fold_constants(drop_nonzero_bounds(drop_noops(ep))))
+    return merge_duplicates(fold_branches(fold_constants(drop_nonzero_bounds(drop_noops(ep)))))
 
 
 def direct_module(ep: ExportedProgram) -> torch.fx.GraphModule:
     """``ep.module()`` with each ATen ``OpOverload`` call bound to the operator's
     dispatcher entry (see the module doc): same kernels, same order, same values,
-    less Python per node. Input-constraint hooks and every other node are kept."""
+    less Python per node, in the graph and in its ``torch.cond`` branches (which
+    ``ep.module()`` shares with ``ep``: they are copied first, so ``ep`` keeps its
+    own). Input-constraint hooks and every other node are kept."""
     gm = ep.module()
     for node in gm.graph.nodes:
-        t = node.target
-        if node.op == "call_function" and isinstance(t, torch._ops.OpOverload):
-            direct = functools.partial(t._op)
-            # a name and a module outside ``torch`` make FX emit a global for it
-            # (a ``torch.*`` module would be printed as ``torch.ops.<name>``)
-            direct.__name__ = str(t).replace(".", "_")
-            direct.__module__ = "sigp_torch.direct_aten"
-            node.target = direct
-    gm.recompile()
+        if node.op == "call_function" and node.target is torch.ops.higher_order.cond:
+            for branch in node.args[1:3]:
+                setattr(gm, branch.target, copy.deepcopy(getattr(gm, branch.target)))
+    for module in [m for m in gm.modules() if isinstance(m, torch.fx.GraphModule)]:
+        for node in module.graph.nodes:
+            t = node.target
+            if node.op == "call_function" and isinstance(t, torch._ops.OpOverload):
+                direct = functools.partial(t._op)
+                # a name and a module outside ``torch`` make FX emit a global for it
+                # (a ``torch.*`` module would be printed as ``torch.ops.<name>``)
+                direct.__name__ = str(t).replace(".", "_")
+                direct.__module__ = "sigp_torch.direct_aten"
+                node.target = direct
+        module.recompile()
     return gm
 
 

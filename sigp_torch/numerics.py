@@ -93,8 +93,10 @@ def _stacked_factor(matrix: torch.Tensor, first: int) -> torch.Tensor:
     """
     size = matrix.shape[-1]
     scale = torch.diagonal(matrix, dim1=-2, dim2=-1).mean(-1).clamp_min(1.0)  # shape: (...)
-    rel = torch.tensor([_attempt_jitter(jitter(matrix.dtype), a) for a in range(first, 5)], dtype=matrix.dtype,
-                       device=matrix.device)  # shape: (A,)
+    # one ``full`` per attempt, not a ``torch.tensor`` literal: a constant that a ``torch.cond``
+    # branch (``robot_frame._traced_frame_bases``) cannot serialise
+    rel = torch.stack([torch.full([], _attempt_jitter(jitter(matrix.dtype), a), dtype=matrix.dtype,
+                                  device=matrix.device) for a in range(first, 5)])  # shape: (A,)
     rel_eye = rel.view(-1, 1, 1) * torch.eye(size, dtype=matrix.dtype, device=matrix.device)  # (A, C, C)
     tries = matrix.unsqueeze(-3) + scale.unsqueeze(-1).unsqueeze(-1).unsqueeze(-1) * rel_eye  # (..., A, C, C)
     chol, info = torch.linalg.cholesky_ex(tries)

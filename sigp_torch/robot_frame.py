@@ -7,9 +7,9 @@ escape lines of ``fallback_bases``) and turns the means back into the world.
 With a history of one position and the goal beyond every speed's reach, the
 frame's bases are the same in every scene: ``robot_frame_bases`` computes them
 once, kept in ``PlannerParams`` (its ``robot_frame_*`` tensors, see
-``ROBOT_FRAME_FIELDS``), and eager and TorchScript plans read them instead of
-conditioning (``torch.export`` programs, which cannot branch on a value,
-always condition).
+``ROBOT_FRAME_FIELDS``), and plans read them instead of conditioning (eager
+and TorchScript by a Python branch; ``torch.export`` programs, which cannot
+branch on a value in Python, by a ``torch.cond``).
 """
 from typing import List, Optional, Tuple
 
@@ -35,15 +35,18 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     short of it) with a history of one position, the goal-frame bases are the
     same in every scene: they are then taken from ``PlannerParams``'
     ``robot_frame_*`` tensors (``robot_frame_bases``, kept with the parameters;
-    bit for bit what this function computes, tested on the CPU; not under
-    ``traceable``; the regular ones alone without ``with_evasive``)."""
+    bit for bit what this function computes, tested on the CPU; the regular
+    ones alone without ``with_evasive``). Under ``traceable`` (``torch.export``)
+    the choice is a ``torch.cond`` (``_traced_frame_bases``)."""
     m_r = min(s.robot_history, rh.shape[-2])
     rh = rh[..., rh.shape[-2] - m_r:, :]
     cur, dist, unit, _ = goal_frame(rh, rg)
     turn = torch.where(has_goal_direction(dist).unsqueeze(-1), unit, _x_axis(dist))  # shape: (B, 2)
-    if not s.traceable and m_r == 1 and p.robot_frame_mean.dim() == 3 and p.robot_frame_mean.shape[-2] == s.horizon \
-            and p.robot_frame_mean.dtype == rh.dtype \
-            and bool(((dist >= p.robot_frame_reach) & has_goal_direction(dist)).all()):
+    kept = m_r == 1 and p.robot_frame_mean.dim() == 3 and p.robot_frame_mean.shape[-2] == s.horizon \
+        and p.robot_frame_mean.dtype == rh.dtype
+    if kept and s.traceable:
+        local = _traced_frame_bases(p, s, rh, dist, turn, with_evasive)
+    elif kept and bool(_out_of_reach(p, dist)):
         local = _kept_frame_bases(p, rh.shape[0], with_evasive)
     else:
         local = robot_frame(p, s, rh, cur, dist, turn, with_evasive)
@@ -52,6 +55,41 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     world = cur.unsqueeze(-2).unsqueeze(-2) + mean[..., 0:1] * turn.unsqueeze(-2).unsqueeze(-2) \
         + mean[..., 1:2] * perp_t.unsqueeze(-2).unsqueeze(-2)  # shape: (B, L + E, T, 2)
     return Bases(world, local.cov, local.var, local.log_w, local.intent_loglik)
+
+
+def _out_of_reach(p: PlannerParams, dist: torch.Tensor) -> torch.Tensor:
+    """``()`` bool: every scene's goal (at ``dist (B,)``) beyond the kept bases' reach."""
+    return ((dist >= p.robot_frame_reach) & has_goal_direction(dist)).all()
+
+
+@torch.jit.unused
+def _traced_frame_bases(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, dist: torch.Tensor, turn: torch.Tensor,
+                        with_evasive: bool) -> Bases:
+    """``robot_bases_all``'s choice for ``torch.export``: a ``torch.cond`` between
+    the kept goal-frame bases (``_kept_frame_bases``), where every goal is out
+    of reach, and conditioning (``robot_frame``), so that the program, like the
+    eager plan, only turns the kept bases while the goal is out of reach. Every
+    tensor a branch reads is an operand (the branches hold no constants of
+    their own, so the program serialises), no two operands alias (the robot's
+    position is taken from its history inside; AOTInductor refuses aliasing
+    operands), and the branches return new tensors. Not scripted (TorchScript
+    never takes this path)."""
+    def kept_fn(rh_: torch.Tensor, dist_: torch.Tensor, turn_: torch.Tensor, mean: torch.Tensor,
+                cov: torch.Tensor, var: torch.Tensor, log_w: torch.Tensor, loglik: torch.Tensor
+                ) -> Tuple[torch.Tensor, ...]:
+        frame = p._replace(robot_frame_mean=mean, robot_frame_cov=cov, robot_frame_var=var,
+                           robot_frame_log_w=log_w, robot_frame_loglik=loglik)
+        return tuple(_kept_frame_bases(frame, rh_.shape[0], with_evasive))
+
+    def conditioned_fn(rh_: torch.Tensor, dist_: torch.Tensor, turn_: torch.Tensor, mean: torch.Tensor,
+                       cov: torch.Tensor, var: torch.Tensor, log_w: torch.Tensor, loglik: torch.Tensor
+                       ) -> Tuple[torch.Tensor, ...]:
+        return tuple(robot_frame(p, s, rh_, rh_[..., -1, :], dist_, turn_, with_evasive))
+
+    out = torch.cond(_out_of_reach(p, dist), kept_fn, conditioned_fn,
+                     (rh, dist, turn, p.robot_frame_mean, p.robot_frame_cov, p.robot_frame_var,
+                      p.robot_frame_log_w, p.robot_frame_loglik))
+    return Bases(out[0], out[1], out[2], out[3], out[4])
 
 
 def _kept_frame_bases(p: PlannerParams, b: int, with_evasive: bool) -> Bases:

@@ -241,7 +241,7 @@ def test_kept_goal_frame_bases_are_what_the_frame_computes_and_only_out_of_reach
     """The kept tensors give bit for bit what conditioning in the goal frame gives
     (one scene and a batch, with and without the fallbacks), as copies (a write
     to a plan's bases leaves the next plan alone), and are not used within
-    reach of the goal, at it, or under ``traceable``."""
+    reach of the goal or at it; under ``traceable`` (``torch.cond``) likewise."""
     for dtype in ("float32", "float64"):
         planner = SIGPPlanner(SIGPConfig(dtype=dtype))
         with torch.no_grad():
@@ -268,5 +268,10 @@ def test_kept_goal_frame_bases_are_what_the_frame_computes_and_only_out_of_reach
                     a.cov.mul_(100.0)
                     a.var.mul_(100.0)
                     assert torch.equal(core.robot_bases_all(p, s, rh, rg, True).cov, first)
-                    assert torch.equal(core.robot_bases_all(bad, s._replace(traceable=True), rh, rg, True).mean,
-                                       core.robot_bases_all(plain, s._replace(traceable=True), rh, rg, True).mean)
+                    # under ``traceable`` (a ``torch.cond``, run eagerly here) the same choice
+                    traced = s._replace(traceable=True)
+                    t_bad = core.robot_bases_all(bad, traced, rh, rg, True).mean
+                    t_plain = core.robot_bases_all(plain, traced, rh, rg, True).mean
+                    assert torch.equal(t_bad, t_plain) != kept
+                    if kept:
+                        assert torch.equal(core.robot_bases_all(p, traced, rh, rg, True).mean, a.mean)
