@@ -104,20 +104,7 @@ def fold_constants(ep: ExportedProgram) -> ExportedProgram:
     graph = gm.graph
     specs = list(ep.graph_signature.input_specs)
     placeholders = [n for n in graph.nodes if n.op == "placeholder"]
-    values: Dict[Node, object] = {}
-    for spec, node in zip(specs, placeholders):
-        if spec.kind in (InputKind.PARAMETER, InputKind.BUFFER):
-            values[node] = ep.state_dict[spec.target] if spec.target in ep.state_dict else ep.constants[spec.target]
-        elif spec.kind == InputKind.CONSTANT_TENSOR:
-            values[node] = ep.constants[spec.target]
-    for node in graph.nodes:
-        if node.op == "get_attr":
-            values[node] = getattr(gm, node.target)
-        elif _pure(node) and all(i in values for i in node.all_input_nodes):
-            args = torch.fx.node.map_arg(node.args, lambda a: values[a])
-            kwargs = torch.fx.node.map_arg(node.kwargs, lambda a: values[a])
-            with torch.no_grad():
-                values[node] = node.target(*args, **kwargs)
+    values = _evaluate(graph, _known_inputs(ep, placeholders), gm)
     computed = {n for n in values if n.op == "call_function"}
     # the folded nodes the rest of the graph reads; non-contiguous values, tuples, non-tensors
     # and outputs among them stay in the graph and pass the need on to their inputs
@@ -153,6 +140,20 @@ def fold_constants(ep: ExportedProgram) -> ExportedProgram:
             if target is not None and not any(m.op == "get_attr" and m.target == target for m in graph.nodes):
                 delattr(gm, target)
     return _rebuild(ep, specs[:at] + new_specs + specs[at:], constants)
+
+
+def _evaluate(graph: torch.fx.Graph, values: Dict[Node, object], gm=None) -> Dict[Node, object]:
+    """``values`` (the known inputs, by node) and every pure node of ``graph`` that reads
+    only known values and literals, evaluated by its ATen kernel (``get_attr`` read from ``gm``)."""
+    for node in graph.nodes:
+        if node.op == "get_attr" and gm is not None:
+            values[node] = getattr(gm, node.target)
+        elif _pure(node) and all(i in values for i in node.all_input_nodes):
+            args = torch.fx.node.map_arg(node.args, lambda a: values[a])
+            kwargs = torch.fx.node.map_arg(node.kwargs, lambda a: values[a])
+            with torch.no_grad():
+                values[node] = node.target(*args, **kwargs)
+    return values
 
 
 def _known_inputs(ep: ExportedProgram, placeholders: List[Node]) -> Dict[Node, object]:
@@ -192,13 +193,7 @@ def fold_branches(ep: ExportedProgram) -> ExportedProgram:
         for b, branch in enumerate(branches):
             bgraph = branch.graph
             bph = [n for n in bgraph.nodes if n.op == "placeholder"]
-            values: Dict[Node, object] = {p: known[o] for p, o in zip(bph, operands) if o in known}
-            for node in bgraph.nodes:
-                if node.op == "call_function" and _pure(node) and all(i in values for i in node.all_input_nodes):
-                    args = torch.fx.node.map_arg(node.args, lambda a: values[a])
-                    kwargs = torch.fx.node.map_arg(node.kwargs, lambda a: values[a])
-                    with torch.no_grad():
-                        values[node] = node.target(*args, **kwargs)
+            values = _evaluate(bgraph, {p: known[o] for p, o in zip(bph, operands) if o in known})
             fold = [n for n in bgraph.nodes if n in values and n.op == "call_function"
                     and isinstance(values[n], torch.Tensor) and values[n].is_contiguous()
                     and not any(u.op == "output" for u in n.users)
