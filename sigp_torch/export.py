@@ -84,7 +84,7 @@ from typing import Optional, Tuple
 import torch
 from torch import nn
 
-from . import core, export_aoti, export_passes
+from . import core, export_aoti, export_inputs, export_passes
 from .config import OVERLAP_MODES, POINTWISE_METHODS, SIGPConfig
 from .robots import robot_command
 from .validate import _vals_str, check_radius, check_tensors
@@ -411,15 +411,16 @@ def save(planner, path: str, fmt: str = "torchscript", peds_radius: bool = False
 
 
 def load(path: str):
-    """Load an exported planner as a callable (any format; a ``torch.export``
-    program as ``export_passes.direct_module``: its module with the ATen calls
-    bound directly, values identical to ``torch.export.load(path).module()``)."""
+    """Load an exported planner as a callable (any format; a ``torch.export`` program as
+    ``export_passes.direct_module``, values identical to ``torch.export.load(path).module()``,
+    with bad input refused in one line naming the argument: ``export_inputs``)."""
     try:
         return torch.jit.load(path)
     except Exception:  # noqa: BLE001 - not TorchScript: an AOTInductor package or torch.export
         if export_aoti.is_package(path):
             return export_aoti.load_package(path)
-        return export_passes.direct_module(torch.export.load(path))
+        program = torch.export.load(path)
+        return export_inputs.guard(export_passes.direct_module(program), program)
 
 
 from .parity import parity, parity_scene  # noqa: E402,F401  (sigp export --parity; re-exported)

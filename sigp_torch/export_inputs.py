@@ -1,0 +1,137 @@
+"""Input checks of a loaded ``torch.export`` planner program: one line each, naming the argument.
+
+A program's own checks speak torch's language: a wrong number of inputs gives
+a dozen lines about pytree specs, a float mask fails inside the graph with an
+FX traceback, a numpy array with ``'int' object is not callable``, a short
+history with ``Guard failed: peds_history.size()[1] >= 8``. ``export.load``
+puts ``check_hook`` in front of them (a forward pre-hook, run first): it reads
+what the program accepts from the program itself (its user inputs' ranks,
+static sizes, dtypes and the ranges of its dynamic sizes, ``input_specs``) and
+refuses anything else with a ``TypeError`` (count, type) or ``ValueError``
+(shape, dtype) that names the argument, in the words of ``validate``. Only
+metadata is read (no tensor is computed): the values' checks (finiteness)
+stay in the graph. Programs whose inputs are not the planner's
+(``PROGRAM_INPUTS``, in order) get no hook.
+"""
+from typing import Dict, List, NamedTuple, Optional, Tuple, Union
+
+import torch
+from torch.export import ExportedProgram
+from torch.export.graph_signature import InputKind
+
+#: The planner program's inputs, in order (the fifth only in programs exported with ``peds_radius``).
+PROGRAM_INPUTS = ("robot_history", "robot_goal", "peds_history", "peds_mask", "peds_radius")
+#: The letters of their dimensions, as the docs write the shapes.
+DIM_NAMES = {"robot_history": ("m_r", "2"), "robot_goal": ("2",), "peds_history": ("n", "m", "2"),
+             "peds_mask": ("n", "m"), "peds_radius": ("n",)}
+
+Dim = Union[int, Tuple[str, int, int]]  # a static size, or (symbol, lowest, highest)
+
+
+class ProgramInput(NamedTuple):
+    """What the program accepts for one input: its name, whether it is a bool
+    tensor (else real numbers) and its dimensions."""
+
+    name: str
+    is_bool: bool
+    dims: List[Dim]
+
+
+def program_inputs(ep: ExportedProgram) -> Optional[List[ProgramInput]]:
+    """The user inputs of ``ep`` as ``ProgramInput``s, or None when they are not
+    the planner's (``PROGRAM_INPUTS``, in order)."""
+    nodes = [n for n in ep.graph.nodes if n.op == "placeholder"]
+    users = [n for s, n in zip(ep.graph_signature.input_specs, nodes) if s.kind == InputKind.USER_INPUT]
+    if tuple(n.name for n in users) != PROGRAM_INPUTS[:len(users)] or len(users) < 4:
+        return None
+    ranges = {str(k): v for k, v in ep.range_constraints.items()}
+    out = []
+    for node in users:
+        val = node.meta.get("val")
+        if not isinstance(val, torch.Tensor):
+            return None
+        dims: List[Dim] = []
+        for d in val.shape:
+            if isinstance(d, torch.SymInt):
+                sym = str(d.node.expr)
+                vr = ranges.get(sym)
+                lo = int(vr.lower) if vr is not None else 0
+                hi = int(vr.upper) if vr is not None and vr.upper.is_finite else 2 ** 62
+                dims.append((sym, lo, hi))
+            else:
+                dims.append(int(d))
+        out.append(ProgramInput(node.name, val.dtype == torch.bool, dims))
+    return out
+
+
+def _shape(t: torch.Tensor) -> str:
+    return "(" + ", ".join(str(s) for s in t.shape) + ("," if t.dim() == 1 else "") + ")"
+
+
+def _want(spec: ProgramInput) -> str:
+    letters = DIM_NAMES.get(spec.name, tuple(f"d{i}" for i in range(len(spec.dims))))
+    return "(" + ", ".join(letters) + ("," if len(letters) == 1 else "") + ")"
+
+
+def check_inputs(specs: List[ProgramInput], args: tuple, kwargs: Dict) -> None:
+    """Refuse, in one line naming the argument, inputs the program would not
+    take (see the module doc); ``args``/``kwargs`` as the module is called (the
+    program takes positional inputs only)."""
+    names = [s.name for s in specs]
+    if kwargs:
+        raise TypeError(f"the planner program takes its inputs by position ({', '.join(names)}), "
+                        f"got the keyword {next(iter(kwargs))!r}")
+    given = list(args)
+    if len(given) != len(specs):
+        raise TypeError(f"the planner program takes {len(specs)} inputs ({', '.join(names)}), got {len(given)}"
+                        + (" (this program has no peds_radius input: export it with --peds-radius)"
+                           if len(given) == 5 and len(specs) == 4 else ""))
+    seen: Dict[str, Tuple[int, str]] = {}
+    for spec, x in zip(specs, given):
+        if not isinstance(x, torch.Tensor):
+            raise TypeError(f"{spec.name}: expected a torch.Tensor, got {type(x).__name__}")
+        if spec.is_bool and x.dtype != torch.bool:
+            raise ValueError(f"{spec.name}: expected a bool tensor (True = observed), got dtype {x.dtype}")
+        if not spec.is_bool and (x.dtype == torch.bool or x.is_complex() or not x.is_floating_point()):
+            raise ValueError(f"{spec.name}: expected a floating-point tensor, got dtype {x.dtype}")
+        if x.dim() != len(spec.dims):
+            raise ValueError(f"{spec.name}: expected shape {_want(spec)}, got {_shape(x)}")
+        letters = DIM_NAMES.get(spec.name, ())
+        for i, d in enumerate(spec.dims):
+            size = int(x.shape[i])
+            letter = letters[i] if i < len(letters) else f"dim {i}"
+            if isinstance(d, int):
+                if size != d:
+                    raise ValueError(f"{spec.name}: expected shape {_want(spec)}, got {_shape(x)}")
+                continue
+            sym, lo, hi = d
+            if size < lo or size > hi:
+                bound = f"{letter} >= {lo}" if size < lo else f"{letter} <= {hi}"
+                raise ValueError(f"{spec.name}: expected shape {_want(spec)} with {bound} (the program's bound), "
+                                 f"got {_shape(x)}")
+            if sym in seen and seen[sym][0] != size:
+                first, where = seen[sym]
+                raise ValueError(f"{spec.name}: {letter} = {size} does not match {where}'s {first}; "
+                                 f"expected shape {_want(spec)} matching it, got {_shape(x)}")
+            seen.setdefault(sym, (size, spec.name))
+
+
+def check_hook(ep: ExportedProgram):
+    """The forward pre-hook for ``ep``'s module (None for a program that is not a planner's)."""
+    specs = program_inputs(ep)
+    if specs is None:
+        return None
+
+    def hook(module, args, kwargs):
+        check_inputs(specs, args, kwargs)
+        return None
+    return hook
+
+
+def guard(module: torch.nn.Module, ep: ExportedProgram) -> torch.nn.Module:
+    """``module`` (``ep``'s, e.g. ``export_passes.direct_module(ep)``) with ``check_hook``
+    run before its own input checks; returned as is for a program that is not a planner's."""
+    hook = check_hook(ep)
+    if hook is not None:
+        module.register_forward_pre_hook(hook, prepend=True, with_kwargs=True)
+    return module
