@@ -392,7 +392,7 @@ def compile_package(planner, path: str, max_peds: int = 4096, peds_radius: bool 
         raise ExportError(missing)
     program = export_program(planner, max_peds=max_peds, peds_radius=peds_radius)
     try:
-        return export_aoti.compile_program(program, path)
+        return export_aoti.compile_program(program, path, export_inputs.package_metadata(program))
     except Exception as err:  # noqa: BLE001 - re-raised with context
         raise ExportError(f"AOTInductor failed to compile the planner ({type(err).__name__}): {err}") from err
 
@@ -418,7 +418,7 @@ def load(path: str):
         return torch.jit.load(path)
     except Exception:  # noqa: BLE001 - not TorchScript: an AOTInductor package or torch.export
         if export_aoti.is_package(path):
-            return export_aoti.load_package(path)
+            return export_inputs.guard_runner(export_aoti.load_package(path))
         program = torch.export.load(path)
         return export_inputs.guard(export_passes.direct_module(program), program)
 

@@ -30,7 +30,7 @@ check of this format compares within that tolerance, not bit for bit.
 import os
 import shutil
 import zipfile
-from typing import Optional
+from typing import Dict, Optional
 
 import torch
 
@@ -45,14 +45,16 @@ def compiler_missing() -> Optional[str]:
     return "AOTInductor needs a C++ compiler (g++, c++ or clang++ on PATH, or $CXX); none was found"
 
 
-def compile_program(program, path: str) -> str:
+def compile_program(program, path: str, metadata: Optional[Dict[str, str]] = None) -> str:
     """Compile a ``torch.export`` program of the planner (``export.export_program``) into the
-    AOTInductor package ``path`` (returned). ``export.compile_package`` does this for a planner,
-    with its checks and error messages; this module imports nothing of ``sigp_torch``."""
+    AOTInductor package ``path`` (returned), with ``metadata`` stored in it (the runner's
+    ``get_metadata()``). ``export.compile_package`` does this for a planner, with its checks,
+    error messages and its inputs' description; this module imports nothing of ``sigp_torch``."""
     missing = compiler_missing()
     if missing is not None:
         raise RuntimeError(missing)
-    return torch._inductor.aoti_compile_and_package(program, package_path=path)
+    configs = {"aot_inductor.metadata": dict(metadata)} if metadata else None
+    return torch._inductor.aoti_compile_and_package(program, package_path=path, inductor_configs=configs)
 
 
 def is_package(path: str) -> bool:

@@ -12,7 +12,15 @@ refuses anything else with a ``TypeError`` (count, type) or ``ValueError``
 metadata is read (no tensor is computed): the values' checks (finiteness)
 stay in the graph. Programs whose inputs are not the planner's
 (``PROGRAM_INPUTS``, in order) get no hook.
+
+AOTInductor packages compiled by ``export.compile_package`` carry the same
+description in their metadata (``METADATA_KEY``), and ``export.load`` wraps
+their runner in ``CheckedRunner``: there the check matters more, because the
+compiled code reads each input as the dtype it was compiled for, and a float
+mask or float64 positions end the process (a C++ ``std::terminate`` from the
+plan's final check) instead of raising; the dtype must then be exact.
 """
+import json
 from typing import Dict, List, NamedTuple, Optional, Tuple, Union
 
 import torch
@@ -35,6 +43,7 @@ class ProgramInput(NamedTuple):
     name: str
     is_bool: bool
     dims: List[Dim]
+    dtype: str = ""  # the compiled dtype, e.g. "torch.float32"
 
 
 def program_inputs(ep: ExportedProgram) -> Optional[List[ProgramInput]]:
@@ -60,7 +69,7 @@ def program_inputs(ep: ExportedProgram) -> Optional[List[ProgramInput]]:
                 dims.append((sym, lo, hi))
             else:
                 dims.append(int(d))
-        out.append(ProgramInput(node.name, val.dtype == torch.bool, dims))
+        out.append(ProgramInput(node.name, val.dtype == torch.bool, dims, str(val.dtype)))
     return out
 
 
@@ -73,10 +82,12 @@ def _want(spec: ProgramInput) -> str:
     return "(" + ", ".join(letters) + ("," if len(letters) == 1 else "") + ")"
 
 
-def check_inputs(specs: List[ProgramInput], args: tuple, kwargs: Dict) -> None:
+def check_inputs(specs: List[ProgramInput], args: tuple, kwargs: Dict, exact_dtype: bool = False) -> None:
     """Refuse, in one line naming the argument, inputs the program would not
     take (see the module doc); ``args``/``kwargs`` as the module is called (the
-    program takes positional inputs only)."""
+    program takes positional inputs only). ``exact_dtype``: each input must have
+    the dtype it was compiled for (an AOTInductor package; a ``torch.export``
+    program converts other floating dtypes itself)."""
     names = [s.name for s in specs]
     if kwargs:
         raise TypeError(f"the planner program takes its inputs by position ({', '.join(names)}), "
@@ -94,6 +105,8 @@ def check_inputs(specs: List[ProgramInput], args: tuple, kwargs: Dict) -> None:
             raise ValueError(f"{spec.name}: expected a bool tensor (True = observed), got dtype {x.dtype}")
         if not spec.is_bool and (x.dtype == torch.bool or x.is_complex() or not x.is_floating_point()):
             raise ValueError(f"{spec.name}: expected a floating-point tensor, got dtype {x.dtype}")
+        if exact_dtype and spec.dtype and str(x.dtype) != spec.dtype:
+            raise ValueError(f"{spec.name}: expected dtype {spec.dtype} (the package's), got {x.dtype}")
         if x.dim() != len(spec.dims):
             raise ValueError(f"{spec.name}: expected shape {_want(spec)}, got {_shape(x)}")
         letters = DIM_NAMES.get(spec.name, ())
@@ -135,3 +148,55 @@ def guard(module: torch.nn.Module, ep: ExportedProgram) -> torch.nn.Module:
     if hook is not None:
         module.register_forward_pre_hook(hook, prepend=True, with_kwargs=True)
     return module
+
+
+# ------------------------------------------------------- AOTInductor packages
+#: The package metadata key holding the inputs' description (``spec_json``).
+METADATA_KEY = "sigp_inputs"
+
+
+def spec_json(specs: List[ProgramInput]) -> str:
+    """``specs`` as JSON, for an AOTInductor package's metadata (``METADATA_KEY``)."""
+    return json.dumps([{"name": s.name, "bool": s.is_bool, "dtype": s.dtype,
+                        "dims": [d if isinstance(d, int) else list(d) for d in s.dims]} for s in specs])
+
+
+def package_metadata(ep: ExportedProgram) -> Dict[str, str]:
+    """The AOTInductor package metadata describing ``ep``'s inputs (empty for a program
+    that is not a planner's)."""
+    specs = program_inputs(ep)
+    return {} if specs is None else {METADATA_KEY: spec_json(specs)}
+
+
+def specs_from_json(text: str) -> List[ProgramInput]:
+    """``spec_json``'s inverse."""
+    return [ProgramInput(str(e["name"]), bool(e["bool"]),
+                         [int(d) if isinstance(d, int) else (str(d[0]), int(d[1]), int(d[2])) for d in e["dims"]],
+                         str(e.get("dtype", "")))
+            for e in json.loads(text)]
+
+
+class CheckedRunner:
+    """An AOTInductor package's runner with ``check_inputs`` in front: its compiled
+    code reads each input's memory as the dtype it was compiled for (a float
+    mask read as bools, float64 positions as float32: the plan's own final
+    check then ends the process), so bad input must be refused before. Every
+    other attribute is the runner's."""
+
+    def __init__(self, runner, specs: List[ProgramInput]) -> None:
+        self.runner = runner
+        self.specs = specs
+
+    def __call__(self, *args, **kwargs):
+        check_inputs(self.specs, args, kwargs, exact_dtype=True)
+        return self.runner(*args)
+
+    def __getattr__(self, name: str):
+        return getattr(self.runner, name)
+
+
+def guard_runner(runner):
+    """``runner`` (``torch._inductor.aoti_load_package``'s) as a ``CheckedRunner`` when its
+    package describes its inputs (compiled by ``export.compile_package``), else as is."""
+    text = runner.get_metadata().get(METADATA_KEY) if hasattr(runner, "get_metadata") else None
+    return runner if text is None else CheckedRunner(runner, specs_from_json(text))

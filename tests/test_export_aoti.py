@@ -52,3 +52,31 @@ def test_aoti_is_not_a_torch_export_program(package, tmp_path):
 def test_aoti_refuses_sampled_selection(planner, tmp_path):
     with pytest.raises(E.ExportError, match="--format aoti"):
         E.compile_package(planner.replace(selection="sampled"), str(tmp_path / "x.pt2"))
+
+
+def test_aoti_runner_refuses_bad_input_in_one_line(planner, package):
+    """The package describes its inputs (``export_inputs``) and ``export.load`` checks
+    them before the compiled code reads them: a float mask or float64 positions,
+    which the compiled code would misread until the plan's final check ends the
+    process, are refused with the argument's name; good input plans as the bare
+    runner does, bit for bit."""
+    from sigp_torch import export_inputs as I
+
+    runner = E.load(package)
+    assert isinstance(runner, I.CheckedRunner) and I.METADATA_KEY in runner.get_metadata()
+    bare = A.load_package(package)
+    rh, rg, ph, pm = demo_scene()
+    for a, b in zip(runner(rh, rg, ph, pm), bare(rh, rg, ph, pm)):
+        assert torch.equal(a, b)
+    cases = [((rh, rg, ph, pm.float()), ValueError,
+              "peds_mask: expected a bool tensor (True = observed), got dtype torch.float32"),
+             ((rh.double(), rg, ph, pm), ValueError,
+              "robot_history: expected dtype torch.float32 (the package's), got torch.float64"),
+             ((rh, rg, ph), TypeError,
+              "the planner program takes 4 inputs (robot_history, robot_goal, peds_history, peds_mask), got 3"),
+             ((rh, rg, ph[:, :4], pm[:, :4]), ValueError,
+              "peds_history: expected shape (n, m, 2) with m >= 8 (the program's bound), got (3, 4, 2)")]
+    for args, kind, message in cases:
+        with pytest.raises(kind) as err:
+            runner(*args)
+        assert str(err.value) == message
