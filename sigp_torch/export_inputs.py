@@ -103,8 +103,8 @@ def check_inputs(specs: List[ProgramInput], args: tuple, kwargs: Dict, exact_dty
             raise TypeError(f"{spec.name}: expected a torch.Tensor, got {type(x).__name__}")
         if spec.is_bool and x.dtype != torch.bool:
             raise ValueError(f"{spec.name}: expected a bool tensor (True = observed), got dtype {x.dtype}")
-        if not spec.is_bool and (x.dtype == torch.bool or x.is_complex() or not x.is_floating_point()):
-            raise ValueError(f"{spec.name}: expected a floating-point tensor, got dtype {x.dtype}")
+        if not spec.is_bool and (x.dtype == torch.bool or x.is_complex()):
+            raise ValueError(f"{spec.name}: expected real numbers, got dtype {x.dtype}")
         if exact_dtype and spec.dtype and str(x.dtype) != spec.dtype:
             raise ValueError(f"{spec.name}: expected dtype {spec.dtype} (the package's), got {x.dtype}")
         if x.dim() != len(spec.dims):
@@ -189,7 +189,9 @@ class CheckedRunner:
 
     def __call__(self, *args, **kwargs):
         check_inputs(self.specs, args, kwargs, exact_dtype=True)
-        return self.runner(*args)
+        # the compiled code assumes contiguous strides (torch checks them only under
+        # AOTI_RUNTIME_CHECK_INPUTS=1): a copy where a tensor is not, the same values
+        return self.runner(*[a.contiguous() for a in args])
 
     def __getattr__(self, name: str):
         return getattr(self.runner, name)

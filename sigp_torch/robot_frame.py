@@ -37,16 +37,19 @@ def robot_bases_all(p: PlannerParams, s: PlanSettings, rh: torch.Tensor, rg: tor
     ``robot_frame_*`` tensors (``robot_frame_bases``, kept with the parameters;
     bit for bit what this function computes, tested on the CPU; the regular
     ones alone without ``with_evasive``). Under ``traceable`` (``torch.export``)
-    the choice is a ``torch.cond`` (``_traced_frame_bases``)."""
+    the choice is a ``torch.cond`` (``_traced_frame_bases``), except for a
+    planner without any fallback basis, which conditions (torch.export fails
+    to trace that ``cond``)."""
     m_r = min(s.robot_history, rh.shape[-2])
     rh = rh[..., rh.shape[-2] - m_r:, :]
     cur, dist, unit, _ = goal_frame(rh, rg)
     turn = torch.where(has_goal_direction(dist).unsqueeze(-1), unit, _x_axis(dist))  # shape: (B, 2)
     kept = m_r == 1 and p.robot_frame_mean.dim() == 3 and p.robot_frame_mean.shape[-2] == s.horizon \
         and p.robot_frame_mean.dtype == rh.dtype
-    if kept and s.traceable:
+    if kept and s.traceable and (p.evasive.shape[0] > 0 or s.escape_headings > 0):
+        # (without any fallback basis torch.export cannot trace the cond: it conditions)
         local = _traced_frame_bases(p, s, rh, dist, turn, with_evasive)
-    elif kept and bool(_out_of_reach(p, dist)):
+    elif kept and not s.traceable and bool(_out_of_reach(p, dist)):
         local = _kept_frame_bases(p, rh.shape[0], with_evasive)
     else:
         local = robot_frame(p, s, rh, cur, dist, turn, with_evasive)

@@ -76,6 +76,13 @@ def test_aoti_runner_refuses_bad_input_in_one_line(planner, package):
               "the planner program takes 4 inputs (robot_history, robot_goal, peds_history, peds_mask), got 3"),
              ((rh, rg, ph[:, :4], pm[:, :4]), ValueError,
               "peds_history: expected shape (n, m, 2) with m >= 8 (the program's bound), got (3, 4, 2)")]
+    cases.append(((rh, rg.long(), ph, pm), ValueError,
+                  "robot_goal: expected dtype torch.float32 (the package's), got torch.int64"))
+    # a non-contiguous input (same values) plans as the contiguous one: the runner copies it
+    ph_t = ph.transpose(0, 1).contiguous().transpose(0, 1)
+    assert not ph_t.is_contiguous()
+    for a, b in zip(runner(rh, rg, ph_t, pm), bare(rh, rg, ph, pm)):
+        assert torch.equal(a, b)
     for args, kind, message in cases:
         with pytest.raises(kind) as err:
             runner(*args)

@@ -34,8 +34,10 @@ BAD = [
      "(this program has no peds_radius input: export it with --peds-radius)"),
     (lambda rh, rg, ph, pm: (rh.numpy(), rg, ph, pm), TypeError,
      "robot_history: expected a torch.Tensor, got ndarray"),
-    (lambda rh, rg, ph, pm: (rh.long(), rg, ph, pm), ValueError,
-     "robot_history: expected a floating-point tensor, got dtype torch.int64"),
+    (lambda rh, rg, ph, pm: (rh.bool(), rg, ph, pm), ValueError,
+     "robot_history: expected real numbers, got dtype torch.bool"),
+    (lambda rh, rg, ph, pm: (rh, rg.to(torch.complex64), ph, pm), ValueError,
+     "robot_goal: expected real numbers, got dtype torch.complex64"),
     (lambda rh, rg, ph, pm: (torch.zeros(8, 3), rg, ph, pm), ValueError,
      "robot_history: expected shape (m_r, 2), got (8, 3)"),
     (lambda rh, rg, ph, pm: (rh[:0], rg, ph, pm), ValueError,
@@ -95,6 +97,13 @@ def test_good_input_plans_as_the_unchecked_program(saved):
         ph = torch.randn(n, m, 2, generator=gen) * 3.0
         pm = torch.rand(n, m, generator=gen) > 0.2
         for a, b in zip(checked(rh, rg, ph, pm), plain(rh, rg, ph, pm)):
+            assert torch.equal(a, b)
+    # integer and float64 positions are the program's to convert (as the eager planner does)
+    rh, rg, ph, pm = torch.zeros(8, 2), torch.tensor([6.0, -2.0]), torch.tensor([[[3.0, 1.0]] * 8]), \
+        torch.ones(1, 8, dtype=torch.bool)
+    want = plain(rh, rg, ph, pm)
+    for cast in (torch.int64, torch.float64):
+        for a, b in zip(checked(rh.to(cast), rg.to(cast), ph.to(cast), pm), want):
             assert torch.equal(a, b)
     specs = I.program_inputs(program)
     assert [s.name for s in specs] == list(I.PROGRAM_INPUTS[:4])

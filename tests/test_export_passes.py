@@ -77,13 +77,23 @@ def test_optimised_program_saves_and_loads(tmp_path, planner, programs):
 
 
 @pytest.mark.parametrize("changes", [{"dtype": "float64"}, {"overlap": "paper-joint"},
-                                     {"overlap_substeps": 3}])
+                                     {"overlap_substeps": 3}, {"escape_headings": 0},
+                                     {"escape_headings": 0, "evasive_moves": ()}])
 def test_optimised_program_parity_other_configs(changes):
     planner = trained_like(SIGPConfig(**changes))
     module = E.export_program(planner).module()
     res = E.parity(planner, module, scenes=8, seed=17, max_n=20, fixed_history=True,
                    rtol=1e-10 if changes.get("dtype") == "float64" else 1e-5)
     assert res["ok"], res["mismatches"]
+    cfg = planner.config
+    rh, _, ph, pm = parity_scene(torch.Generator().manual_seed(2), 5, cfg.torch_dtype, cfg.history, dt=cfg.dt,
+                                 m=cfg.history, m_r=cfg.robot_history)
+    for dist in (1.5, 8.0):  # within every speed's reach of the goal, and beyond it
+        rg = rh[-1] + dist * torch.tensor([0.8, 0.6], dtype=rh.dtype)
+        with torch.no_grad():
+            ref, out = planner.plan(rh, rg, ph, pm), module(rh, rg, ph, pm)
+        assert int(out[2]) == int(ref.robot_basis)
+        torch.testing.assert_close(out[0], ref.velocity, rtol=1e-5, atol=1e-6)
 
 
 def test_input_checks_survive_the_passes(programs):
