@@ -87,7 +87,7 @@ def check_inputs(specs: List[ProgramInput], args: tuple, kwargs: Dict, exact_dty
     take (see the module doc); ``args``/``kwargs`` as the module is called (the
     program takes positional inputs only). ``exact_dtype``: each input must have
     the dtype it was compiled for (an AOTInductor package; a ``torch.export``
-    program converts other floating dtypes itself)."""
+    program converts other real dtypes itself, as the eager planner does)."""
     names = [s.name for s in specs]
     if kwargs:
         raise TypeError(f"the planner program takes its inputs by position ({', '.join(names)}), "
