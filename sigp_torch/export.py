@@ -284,10 +284,10 @@ class ExportPlanner(_PlannerCore):
     observed pedestrian entries) by ``torch._assert_async``, whose message
     names the argument but not the pedestrian or step (an exported graph
     cannot format tensor values into a message); shapes and dtypes by the
-    program's input checks (torch.export's own messages). ``peds_mask`` is
-    required; ``peds_radius`` ``(n,)`` is a fifth input only in programs
-    exported with ``peds_radius=True``; there is no ``plan_batch``. The planning itself is the core's,
-    run with ``PlanSettings.traceable`` (no Python branch on tensor values).
+    program's input checks (torch.export's; ``load`` puts ``export_inputs``' one-line ones first).
+    ``peds_mask`` is required; ``peds_radius`` ``(n,)`` is a fifth input only in programs exported
+    with ``peds_radius=True``; there is no ``plan_batch``. The planning itself is the core's, run
+    with ``PlanSettings.traceable`` (no Python branch on tensor values).
     """
 
     def __init__(self, planner) -> None:

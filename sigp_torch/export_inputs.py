@@ -27,6 +27,8 @@ import torch
 from torch.export import ExportedProgram
 from torch.export.graph_signature import InputKind
 
+from .validate import _real, _shape_str
+
 #: The planner program's inputs, in order (the fifth only in programs exported with ``peds_radius``).
 PROGRAM_INPUTS = ("robot_history", "robot_goal", "peds_history", "peds_mask", "peds_radius")
 #: The letters of their dimensions, as the docs write the shapes.
@@ -74,10 +76,11 @@ def program_inputs(ep: ExportedProgram) -> Optional[List[ProgramInput]]:
 
 
 def _shape(t: torch.Tensor) -> str:
-    return "(" + ", ".join(str(s) for s in t.shape) + ("," if t.dim() == 1 else "") + ")"
+    return _shape_str(list(t.shape))
 
 
 def _want(spec: ProgramInput) -> str:
+    """The shape the docs write for ``spec``, in letters (``validate``'s layout)."""
     letters = DIM_NAMES.get(spec.name, tuple(f"d{i}" for i in range(len(spec.dims))))
     return "(" + ", ".join(letters) + ("," if len(letters) == 1 else "") + ")"
 
@@ -103,8 +106,8 @@ def check_inputs(specs: List[ProgramInput], args: tuple, kwargs: Dict, exact_dty
             raise TypeError(f"{spec.name}: expected a torch.Tensor, got {type(x).__name__}")
         if spec.is_bool and x.dtype != torch.bool:
             raise ValueError(f"{spec.name}: expected a bool tensor (True = observed), got dtype {x.dtype}")
-        if not spec.is_bool and (x.dtype == torch.bool or x.is_complex()):
-            raise ValueError(f"{spec.name}: expected real numbers, got dtype {x.dtype}")
+        if not spec.is_bool:
+            _real(x, spec.name, x.dtype)  # bool or complex positions: validate's message
         if exact_dtype and spec.dtype and str(x.dtype) != spec.dtype:
             raise ValueError(f"{spec.name}: expected dtype {spec.dtype} (the package's), got {x.dtype}")
         if x.dim() != len(spec.dims):

@@ -121,18 +121,12 @@ def fold_constants(ep: ExportedProgram) -> ExportedProgram:
         else:
             keep.add(n)
             need += [i for i in n.all_input_nodes if i in computed]
-    first_input = next(n for s, n in zip(specs, placeholders) if s.kind == InputKind.USER_INPUT)
-    at = specs.index(next(s for s in specs if s.kind == InputKind.USER_INPUT))
+    first_input, at = _first_user_input(specs, placeholders)
     constants = dict(ep.constants)
-    new_specs = []
+    new_specs: List[InputSpec] = []
     for i, n in enumerate(sorted(fold, key=lambda x: list(graph.nodes).index(x))):
-        name = f"folded_{i}"
-        with graph.inserting_before(first_input):
-            ph = graph.placeholder(name)
-        ph.meta.update(n.meta)
-        n.replace_all_uses_with(ph)
-        constants[name] = values[n].detach().clone()
-        new_specs.append(InputSpec(kind=InputKind.CONSTANT_TENSOR, arg=TensorArgument(name=ph.name), target=name))
+        n.replace_all_uses_with(_constant_input(graph, first_input, f"folded_{i}", n, values[n], constants,
+                                                new_specs))
     for n in reversed(list(graph.nodes)):
         if (n in computed or n.op == "get_attr") and not n.users:
             target = n.target if n.op == "get_attr" else None
@@ -140,6 +134,26 @@ def fold_constants(ep: ExportedProgram) -> ExportedProgram:
             if target is not None and not any(m.op == "get_attr" and m.target == target for m in graph.nodes):
                 delattr(gm, target)
     return _rebuild(ep, specs[:at] + new_specs + specs[at:], constants)
+
+
+def _first_user_input(specs: List[InputSpec], placeholders: List[Node]):
+    """The first user input's placeholder and its index among the input specs (new
+    program constants go before it)."""
+    at = next(i for i, s in enumerate(specs) if s.kind == InputKind.USER_INPUT)
+    return placeholders[at], at
+
+
+def _constant_input(graph: torch.fx.Graph, before: Node, name: str, like: Node, value: torch.Tensor,
+                    constants: Dict, new_specs: List[InputSpec]) -> Node:
+    """A new program constant ``name`` holding ``value`` (a copy), as a placeholder of
+    ``graph`` inserted before ``before`` with ``like``'s metadata; its spec appended to
+    ``new_specs``, its value put in ``constants``."""
+    with graph.inserting_before(before):
+        ph = graph.placeholder(name)
+    ph.meta.update(like.meta)
+    constants[name] = value.detach().clone()
+    new_specs.append(InputSpec(kind=InputKind.CONSTANT_TENSOR, arg=TensorArgument(name=ph.name), target=name))
+    return ph
 
 
 def _evaluate(graph: torch.fx.Graph, values: Dict[Node, object], gm=None) -> Dict[Node, object]:
@@ -181,8 +195,7 @@ def fold_branches(ep: ExportedProgram) -> ExportedProgram:
     specs = list(ep.graph_signature.input_specs)
     placeholders = [n for n in graph.nodes if n.op == "placeholder"]
     known = _known_inputs(ep, placeholders)
-    first_input = next(n for s, n in zip(specs, placeholders) if s.kind == InputKind.USER_INPUT)
-    at = specs.index(next(s for s in specs if s.kind == InputKind.USER_INPUT))
+    first_input, at = _first_user_input(specs, placeholders)
     constants = dict(ep.constants)
     new_specs: List[InputSpec] = []
     conds = [n for n in graph.nodes if n.op == "call_function" and n.target is torch.ops.higher_order.cond]
@@ -200,13 +213,7 @@ def fold_branches(ep: ExportedProgram) -> ExportedProgram:
                     and any(u not in values for u in n.users)]
             for n in fold:
                 name = f"folded_branch_{len(new_specs)}"
-                with graph.inserting_before(first_input):
-                    ph = graph.placeholder(name)
-                ph.meta.update(n.meta)
-                constants[name] = values[n].detach().clone()
-                new_specs.append(InputSpec(kind=InputKind.CONSTANT_TENSOR, arg=TensorArgument(name=ph.name),
-                                           target=name))
-                added.append(ph)
+                added.append(_constant_input(graph, first_input, name, n, values[n], constants, new_specs))
                 for other, br in enumerate(branches):  # one more operand for both branches, in order
                     last = [m for m in br.graph.nodes if m.op == "placeholder"][-1]
                     with br.graph.inserting_after(last):
